@@ -1,0 +1,107 @@
+"""The ``shiptrack`` command line: a thin layer over the library.
+
+Exit codes: 0 for a run that ended ``ok``, 1 for a run that ended with another
+status, 2 for bad input (one line on stderr naming the key or file, no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+__all__ = ["main"]
+
+EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="shiptrack",
+        description="Output-feedback tracking control of surface ships: simulate, plot, check.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    run = sub.add_parser("run", help="simulate a scenario and write CSV, JSON and figures")
+    run.add_argument("scenario", help="built-in name (see 'shiptrack scenarios') or a .toml path")
+    run.add_argument(
+        "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+        help="override a key with a TOML literal, e.g. --set controller.k2=-10 "
+        "--set 'controller.feedback=\"full-state\"'",
+    )
+    run.add_argument("--out", type=Path, default=None,
+                     help="output directory (default: out/<scenario name>)")
+    run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    sub.add_parser("scenarios", help="list the built-in scenarios")
+    show = sub.add_parser("show", help="print a built-in scenario's TOML")
+    show.add_argument("name")
+    return parser
+
+
+def _run(args: argparse.Namespace) -> int:
+    from shiptrack.scenario import load_scenario
+    from shiptrack.simulate import simulate
+
+    start = time.perf_counter()
+    scenario = load_scenario(args.scenario, args.overrides)
+    out = args.out if args.out is not None else Path("out") / (scenario.name or "run")
+    if out.exists() and not out.is_dir():
+        from shiptrack.schema import ScenarioError
+
+        raise ScenarioError("--out", f"{out} exists and is not a directory")
+    result = simulate(scenario)
+    from shiptrack.output import write_run
+
+    summary = write_run(result, out, figures=not args.no_figures)
+    total = time.perf_counter() - start
+    e = summary["final_error"]
+    settle = summary["settling_time_s"]
+    print(f"{scenario.name or args.scenario}: {result.status.value}: {result.message}")
+    print(
+        f"  vessel {scenario.vessel.name}, k2 = {scenario.controller.k2:.6g}, "
+        f"{scenario.controller.feedback} feedback, t_end = {summary['t_end_s']:.6g} s"
+    )
+    print(
+        "  settling time (s): "
+        + ", ".join(f"{k} {('%.3f' % v) if v is not None else 'never'}" for k, v in settle.items())
+    )
+    print(
+        f"  final error: x {e['x_m']:.3e} m, y {e['y_m']:.3e} m, psi {e['psi_rad']:.3e} rad"
+    )
+    print(f"  wrote {out}/ (timeseries.csv, summary.json"
+          f"{', figures' if not args.no_figures else ''}) in {total:.2f} s")
+    return EXIT_OK if result.success else EXIT_RUN_FAILED
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``shiptrack`` command; returns the exit code."""
+    args = _build_parser().parse_args(argv)
+    from shiptrack.schema import ScenarioError
+
+    try:
+        if args.command == "run":
+            return _run(args)
+        from shiptrack.scenario import builtin_names, builtin_text, load_scenario
+
+        if args.command == "scenarios":
+            for name in builtin_names():
+                sc = load_scenario(name)
+                print(f"{name:24s} {sc.config.get('meta.description', '')}")
+            return EXIT_OK
+        print(builtin_text(args.name), end="")
+        return EXIT_OK
+    except ScenarioError as exc:
+        print(f"shiptrack: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as exc:
+        print(f"shiptrack: error: {exc.filename or 'output'}: {exc.strerror}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,55 @@
+"""Writing a run to disk: ``timeseries.csv``, ``summary.json`` and PNG figures."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from shiptrack.report import summarize
+from shiptrack.result import COLUMNS, SimulationResult
+
+__all__ = ["write_timeseries", "write_summary", "write_figures", "write_run"]
+
+FIGURES = {"errors": "errors.png", "track": "track.png", "controls": "controls.png"}
+
+
+def write_timeseries(result: SimulationResult, path: Path) -> None:
+    """CSV with a header of column names (units: :data:`shiptrack.result.COLUMNS`)."""
+    cols = result.columns()
+    data = np.column_stack([cols[name] for name in COLUMNS])
+    np.savetxt(path, data, delimiter=",", header=",".join(COLUMNS), comments="", fmt="%.12g")
+
+
+def write_summary(summary: dict[str, Any], path: Path) -> None:
+    """``summary.json``, with the units of every time-series column included."""
+    payload = dict(summary, units=dict(COLUMNS))
+    path.write_text(json.dumps(payload, indent=2, allow_nan=False) + "\n")
+
+
+def write_figures(result: SimulationResult, out_dir: Path) -> list[Path]:
+    """Tracking errors, x-y track and controls as PNG files."""
+    paths = []
+    for kind, filename in FIGURES.items():
+        fig = result.plot(kind)
+        path = out_dir / filename
+        fig.savefig(path, dpi=110)
+        paths.append(path)
+    return paths
+
+
+def write_run(
+    result: SimulationResult, out_dir: Path, *, figures: bool = True,
+    extra: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Write everything for one run into ``out_dir`` (created); return the summary."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_timeseries(result, out_dir / "timeseries.csv")
+    summary = summarize(result)
+    summary.update(extra or {})
+    if figures:
+        summary["figures"] = [p.name for p in write_figures(result, out_dir)]
+    write_summary(summary, out_dir / "summary.json")
+    return summary

@@ -1,0 +1,89 @@
+"""Figures of a run: tracking errors (paper Figures 1 and 2), x-y track, controls.
+
+Uses ``matplotlib.figure.Figure`` directly (no pyplot state, no GUI backend).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+from matplotlib.figure import Figure
+
+if TYPE_CHECKING:
+    from shiptrack.result import SimulationResult
+
+__all__ = ["plot", "plot_errors", "plot_track", "plot_controls", "KINDS"]
+
+
+def _title(result: SimulationResult) -> str:
+    sc = result.scenario
+    name = (sc.name or "run") if sc is not None else "run"
+    k2 = f", k2 = {sc.controller.k2:.3g}, {sc.controller.feedback} feedback" if sc else ""
+    vessel = f", {sc.vessel.name}" if sc is not None else ""
+    status = "" if result.success else f" [{result.status.value}]"
+    return f"{name}{vessel}{k2}{status}"
+
+
+def plot_errors(result: SimulationResult) -> Figure:
+    """Tracking errors in the paper's style: x solid, y dash-dot, psi dotted.
+
+    The top panel is linear (as in the paper); the bottom one shows ``|e|`` on a
+    log scale so the exponential convergence is visible.
+    """
+    fig = Figure(figsize=(8, 6), layout="constrained")
+    ax, ax_log = fig.subplots(2, 1, sharex=True)
+    styles = (("x - x_d (m)", "-"), ("y - y_d (m)", "-."), ("psi - psi_d (rad)", ":"))
+    for j, (label, ls) in enumerate(styles):
+        ax.plot(result.t, result.e[:, j], ls, color="k", label=label)
+        with np.errstate(divide="ignore"):
+            ax_log.semilogy(result.t, np.abs(result.e[:, j]), ls, color="k", label=label)
+    ax.set_ylabel("tracking error (m, rad)")
+    ax.legend(loc="upper right")
+    ax.grid(alpha=0.3)
+    ax_log.set_ylabel("|error| (m, rad)")
+    ax_log.set_xlabel("time (s)")
+    ax_log.grid(alpha=0.3, which="both")
+    ax.set_title(_title(result), fontsize=9)
+    return fig
+
+
+def plot_track(result: SimulationResult) -> Figure:
+    """Ship track against the reference in the horizontal plane (east right, north up)."""
+    fig = Figure(figsize=(6, 6), layout="constrained")
+    ax = fig.subplots()
+    ax.plot(result.eta_d[:, 1], result.eta_d[:, 0], "--", color="0.5", label="reference")
+    ax.plot(result.eta[:, 1], result.eta[:, 0], "-", color="k", label="ship")
+    ax.plot(result.eta[0, 1], result.eta[0, 0], "o", color="k", label="start")
+    ax.set_xlabel("y, east (m)")
+    ax.set_ylabel("x, north (m)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.legend(loc="upper right")
+    ax.grid(alpha=0.3)
+    ax.set_title(_title(result), fontsize=9)
+    return fig
+
+
+def plot_controls(result: SimulationResult) -> Figure:
+    """Commanded surge and sway force (N) and yaw moment (N m) against time."""
+    fig = Figure(figsize=(8, 6), layout="constrained")
+    axes = fig.subplots(3, 1, sharex=True)
+    labels = ("tau_u (N)", "tau_v (N)", "tau_r (N m)")
+    for j, ax in enumerate(axes):
+        ax.plot(result.t, result.tau[:, j], color="k")
+        ax.set_ylabel(labels[j])
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time (s)")
+    axes[0].set_title(_title(result), fontsize=9)
+    return fig
+
+
+KINDS = {"errors": plot_errors, "track": plot_track, "controls": plot_controls}
+
+
+def plot(result: SimulationResult, kind: str = "errors") -> Figure:
+    """Dispatch to one of :data:`KINDS`; an unknown ``kind`` raises ``ValueError``."""
+    try:
+        return KINDS[kind](result)
+    except KeyError:
+        raise ValueError(f"kind must be one of {sorted(KINDS)}, got {kind!r}") from None
