@@ -75,7 +75,7 @@ KEYS: dict[str, Key] = {
         _k("meta.name", "str", "", "", "Scenario name, for labels."),
         _k("meta.description", "str", "", "", "One-line description."),
         _k("vessel.preset", "str", "monohull-32m", "",
-           "Preset vessel; `m` and `d` override its diagonals.",
+           "Preset vessel; `m` and `d`, when given, replace its inertia and damping.",
            choices=("monohull-32m", "monohull-32m-ocr")),
         _k("vessel.m", "mat3", None, "kg, kg, kg m^2",
            "Inertia incl. added mass: [m11, m22, m33] or a symmetric 3x3 matrix.",
@@ -176,3 +176,16 @@ def check_value(key: Key, value: Any) -> Any:
     if not isinstance(value, list) or len(value) != 3:
         raise ScenarioError(key.name, f"expected {key.valid()}, got {value!r}")
     return [float(_number(key, v)) for v in value]
+
+
+def markdown_table() -> str:
+    """The key reference table of ``docs/scenarios.md`` (kept in sync by a test)."""
+    lines = ["| key | type | default | unit | valid | meaning |", "|---|---|---|---|---|---|"]
+    for key in KEYS.values():
+        default = "(from preset)" if key.default is None else repr(key.default)
+        default = default.replace("'", '"')
+        lines.append(
+            f"| `{key.name}` | {key.kind} | `{default}` | {key.unit or '-'} | "
+            f"{key.valid()} | {key.doc} |"
+        )
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,50 @@
+"""The docs say what the code does: key table in sync, examples run."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import matplotlib
+import pytest
+
+from shiptrack.result import COLUMNS
+from shiptrack.schema import KEYS, markdown_table
+
+DOCS = Path(__file__).resolve().parents[1] / "docs"
+
+
+def test_scenarios_doc_has_the_generated_key_table():
+    text = (DOCS / "scenarios.md").read_text()
+    assert markdown_table() in text, "regenerate the table: shiptrack.schema.markdown_table()"
+    for key in KEYS:
+        assert f"`{key}`" in text
+
+
+def test_scenarios_doc_lists_every_output_column():
+    text = (DOCS / "scenarios.md").read_text()
+    for column in COLUMNS:
+        assert f"`{column}`" in text, column
+
+
+def _python_blocks(path: Path) -> list[str]:
+    return re.findall(r"```python\n(.*?)```", path.read_text(), flags=re.S)
+
+
+def test_quickstart_examples_run(tmp_path, monkeypatch, capsys):
+    """Runs each code block of docs/quickstart.md, checking the printed claims."""
+    matplotlib.use("Agg")
+    monkeypatch.chdir(tmp_path)
+    blocks = _python_blocks(DOCS / "quickstart.md")
+    assert len(blocks) == 3
+    namespace: dict = {}
+    for block in blocks:
+        exec(compile(block, "quickstart.md", "exec"), namespace)  # our own docs, not input
+    out = capsys.readouterr().out
+    assert "ok reached t_final" in out
+    assert "N m" in out
+    assert "filter_singular" in out
+    assert "controller.k2: expected a number" in out
+    assert (tmp_path / "errors.png").exists()
+    settle = namespace["summary"]["settling_time_s"]
+    assert settle["x"] == pytest.approx(5.53, abs=0.02)
