@@ -130,7 +130,9 @@ BAD_INPUTS = [
 ]
 
 
-@pytest.mark.parametrize(("extra", "named"), BAD_INPUTS, ids=[b[1] + str(i) for i, b in enumerate(BAD_INPUTS)])
+@pytest.mark.parametrize(
+    ("extra", "named"), BAD_INPUTS, ids=[f"{b[1]}-{i}" for i, b in enumerate(BAD_INPUTS)]
+)
 def test_bad_set_values_exit_2_naming_the_key(extra, named, capsys, tmp_path):
     code, out, err = run_cli(capsys, "run", "paper-fig1", *extra, "--out", str(tmp_path))
     assert code == 2

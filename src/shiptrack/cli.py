@@ -68,7 +68,7 @@ def _run(args: argparse.Namespace) -> int:
     )
     print(
         "  settling time (s): "
-        + ", ".join(f"{k} {('%.3f' % v) if v is not None else 'never'}" for k, v in settle.items())
+        + ", ".join(f"{k} {f'{v:.3f}' if v is not None else 'never'}" for k, v in settle.items())
     )
     print(
         f"  final error: x {e['x_m']:.3e} m, y {e['y_m']:.3e} m, psi {e['psi_rad']:.3e} rad"

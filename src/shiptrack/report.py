@@ -65,7 +65,8 @@ def summarize(result: SimulationResult) -> dict[str, Any]:
             "t_end_s": float(t[-1]),
             "settling_band": {"x_m": bands[0], "y_m": bands[1], "psi_rad": bands[2]},
             "settling_time_s": {
-                name: settling_time(t, e[:, j], bands[j]) for j, name in enumerate(("x", "y", "psi"))
+                name: settling_time(t, e[:, j], bands[j])
+                for j, name in enumerate(("x", "y", "psi"))
             },
             "final_error": _axes(e[-1], _ERR),
             "peak_error": _axes(np.abs(e).max(axis=0), _ERR),

@@ -23,7 +23,7 @@ __all__ = ["Status", "SimulationResult", "COLUMNS"]
 Array = NDArray[np.float64]
 
 
-class Status(str, enum.Enum):
+class Status(enum.StrEnum):
     """How a run ended.  Only ``OK`` means it reached ``t_final``."""
 
     OK = "ok"

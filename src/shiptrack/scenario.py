@@ -12,7 +12,6 @@ and default, in :data:`shiptrack.schema.KEYS` and in ``docs/scenarios.md``.
 
 from __future__ import annotations
 
-import math
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -145,7 +144,8 @@ def _unknown_key_hint(key: str) -> str:
     section = key.split(".", 1)[0]
     same = sorted(k for k in KEYS if k.startswith(section + "."))
     valid = ", ".join(same) if same else ", ".join(sorted({k.split(".")[0] for k in KEYS}))
-    return f"unknown key {key!r}; valid keys{' in [' + section + ']' if same else ' sections'}: {valid}"
+    where = f" in [{section}]" if same else " sections"
+    return f"unknown key {key!r}; valid keys{where}: {valid}"
 
 
 def _flatten(data: dict[str, Any], where: str) -> dict[str, Any]:
@@ -232,7 +232,9 @@ def scenario_from_dict(flat: dict[str, Any]) -> Scenario:
     mag = np.asarray(cfg["disturbance.magnitude"], dtype=float)
     disturbance: Disturbance
     if np.any(mag > 0):
-        disturbance = RandomHeldForce(mag, float(cfg["disturbance.hold"]), int(cfg["disturbance.seed"]))
+        disturbance = RandomHeldForce(
+            mag, float(cfg["disturbance.hold"]), int(cfg["disturbance.seed"])
+        )
     else:
         disturbance = NoDisturbance()
     report = ReportOptions(
@@ -305,6 +307,5 @@ def _options(cfg: dict[str, Any]) -> SimulationOptions:
         output_dt=dt, method=cfg["simulation.method"],
         filter_form=cfg["simulation.filter_form"],
         divergence_bound=float(cfg["simulation.divergence_bound"]),
-        max_step=float(cfg["simulation.max_step"]) if cfg["simulation.max_step"] != math.inf
-        else math.inf,
+        max_step=float(cfg["simulation.max_step"]),
     )

@@ -224,7 +224,8 @@ def simulate(scenario: Scenario) -> SimulationResult:
                     events=loop.events, **jac,
                 )
             except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-                status, message = Status.SOLVER_FAILED, f"solver raised {exc!r} at t in [{t0}, {t1}]"
+                status = Status.SOLVER_FAILED
+                message = f"solver raised {exc!r} at t in [{t0:.6g}, {t1:.6g}] s"
                 break
         stats["nfev"] += sol.nfev
         stats["njev"] += sol.njev
@@ -254,7 +255,9 @@ def simulate(scenario: Scenario) -> SimulationResult:
             break
         if sol.status != 0 or not np.all(np.isfinite(sol.y)):
             status = Status.SOLVER_FAILED
-            message = f"solver failed at t = {sol.t[-1] if sol.t.size else t0:.6g} s: {sol.message}" + _gain_advice(ctrl.k2)
+            t_fail = sol.t[-1] if sol.t.size else t0
+            message = f"solver failed at t = {t_fail:.6g} s: {sol.message}"
+            message += _gain_advice(ctrl.k2)
             break
         y = sol.y[:, -1]
 
