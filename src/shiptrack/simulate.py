@@ -131,6 +131,7 @@ class _ClosedLoop:
             return fun(t, y)
 
         event.terminal = True  # type: ignore[attr-defined]
+        event.direction = -1  # type: ignore[attr-defined]  # only on leaving the safe set
         return event
 
     def theta(self, z: np.ndarray, e_lift: np.ndarray) -> np.ndarray:
@@ -209,7 +210,13 @@ def simulate(scenario: Scenario) -> SimulationResult:
     stats = {"nfev": 0, "njev": 0, "nlu": 0, "segments": 0}
     status, message = Status.OK, "reached t_final"
 
-    for i in range(len(forces)):
+    if loop.diverged(0.0, y) < 0:
+        status = Status.DIVERGED
+        message = (
+            f"diverged at t = 0 s: the initial position error exceeds "
+            f"simulation.divergence_bound = {opts.divergence_bound:g} m."
+        )
+    for i in range(len(forces) if status is Status.OK else 0):
         t0, t1 = float(breaks[i]), float(breaks[i + 1])
         if t1 <= t0:
             continue
