@@ -46,6 +46,10 @@ def k2_eq17(vessel: Vessel, max_ref_speed: float, k1: float = 1.0) -> float:
 
     The paper's derivation drops the ``M_eta`` factor, so this value does not
     by itself guarantee ``V' < 0``; it is negative, unlike the printed ``+3e6``.
+    Eq (19) with pi is itself not a valid bound: ``||alpha||`` can reach
+    ``sqrt(3) pi/2 * 2 + ||eta_d'||``, so ``||C_chr(alpha)||`` exceeds
+    ``C_M (pi + max||eta_d'||)`` by up to ~29 % (``tests/test_gain_sign.py::
+    test_eq19_needs_sqrt3_pi_not_pi``); :func:`k2_sufficient_generic` uses ``sqrt(3) pi``.
     """
     if k1 <= 0:
         raise ValueError(f"k1 must be > 0, got {k1}")

@@ -23,6 +23,7 @@ the realisation chosen by ``filter_form``:
 from __future__ import annotations
 
 import math
+import numbers
 import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -81,7 +82,7 @@ class SimulationOptions:
     def __post_init__(self) -> None:
         for name in ("t_final", "rtol", "atol", "output_dt", "divergence_bound"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            if not (isinstance(value, numbers.Real) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
         if not self.max_step > 0:
             raise ValueError(f"max_step must be > 0, got {self.max_step!r}")
