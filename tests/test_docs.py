@@ -48,3 +48,17 @@ def test_quickstart_examples_run(tmp_path, monkeypatch, capsys):
     assert (tmp_path / "errors.png").exists()
     settle = namespace["summary"]["settling_time_s"]
     assert settle["x"] == pytest.approx(5.53, abs=0.02)
+
+
+def test_errata_doc_names_only_existing_tests():
+    """Every ``tests/x.py::name`` in docs/paper-errata.md is a test function that exists."""
+    import ast
+
+    root = DOCS.parent
+    text = (DOCS / "paper-errata.md").read_text()
+    nodes = set(re.findall(r"(tests/[\w/]+\.py)::(\w+)", text))
+    assert len(nodes) >= 30
+    for path, name in nodes:
+        tree = ast.parse((root / path).read_text())
+        names = {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
+        assert name in names, f"{path}::{name} named in paper-errata.md does not exist"
