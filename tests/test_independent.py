@@ -152,3 +152,29 @@ def test_fast_eigenvalue_is_about_k2(k2):
     assert np.all(np.abs(fast - k2) < 2 + 1e-5 * abs(k2)), (fast, k2)
     assert np.abs(lam).max() / np.abs(lam).min() > abs(k2) / 10
     assert np.all(lam.real < 0)
+
+
+def test_cli_set_variation_matches_independent_implementation(tmp_path):
+    """``shiptrack run ... --set`` (vessel, gain, start, feedback, reference) against the
+    independent implementation, read back from timeseries.csv."""
+    from shiptrack.cli import main
+
+    out = tmp_path / "run"
+    code = main([
+        "run", "paper-fig1", "--no-figures", "--out", str(out),
+        "--set", "vessel.m=[2e5, 3e5, 5e7]", "--set", "vessel.d=[3e4, 1e5, 5e6]",
+        "--set", "controller.k2=-1e3", "--set", 'controller.feedback="full-state"',
+        "--set", "initial.eta=[-3.0, 8.0, -1.0]", "--set", "initial.nu=[0.5, -0.2, 0.01]",
+        "--set", 'reference.type="line"', "--set", "reference.start=[0.0, 0.0, 0.2]",
+        "--set", "reference.velocity=[1.5, 0.5, 0.02]",
+        "--set", "simulation.t_final=10.0", "--set", "simulation.output_dt=0.1",
+        "--set", "simulation.rtol=1e-10", "--set", "simulation.atol=1e-12",
+    ])
+    assert code == 0
+    data = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
+    eta_ind, _, _ = ind.simulate_independent(
+        CUSTOM["m"], CUSTOM["d"], -1e3, ind.LineRef(**LINE), START_B[0], START_B[1],
+        data["t"], feedback="full-state",
+    )
+    eta_cli = np.column_stack([data["x"], data["y"], data["psi"]])
+    assert np.abs(eta_cli - eta_ind).max() < 1e-5
