@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from shiptrack.report import summarize
-from shiptrack.result import COLUMNS, SimulationResult
+from shiptrack.result import SimulationResult
 
 __all__ = ["write_timeseries", "write_summary", "write_figures", "write_run"]
 
@@ -17,16 +17,15 @@ FIGURES = {"errors": "errors.png", "track": "track.png", "controls": "controls.p
 
 
 def write_timeseries(result: SimulationResult, path: Path) -> None:
-    """CSV with a header of column names (units: :data:`shiptrack.result.COLUMNS`)."""
+    """CSV with a header of column names (units: ``result.units``)."""
     cols = result.columns()
-    data = np.column_stack([cols[name] for name in COLUMNS])
-    np.savetxt(path, data, delimiter=",", header=",".join(COLUMNS), comments="", fmt="%.12g")
+    data = np.column_stack(list(cols.values()))
+    np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.12g")
 
 
 def write_summary(summary: dict[str, Any], path: Path) -> None:
-    """``summary.json``, with the units of every time-series column included."""
-    payload = dict(summary, units=dict(COLUMNS))
-    path.write_text(json.dumps(payload, indent=2, allow_nan=False) + "\n")
+    """``summary.json`` (the summary carries the units of every time-series column)."""
+    path.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
 
 
 def write_figures(result: SimulationResult, out_dir: Path) -> list[Path]:

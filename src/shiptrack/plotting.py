@@ -20,6 +20,8 @@ def _title(result: SimulationResult) -> str:
     sc = result.scenario
     name = (sc.name or "run") if sc is not None else "run"
     k2 = f", k2 = {sc.controller.k2:.3g}, {sc.controller.feedback} feedback" if sc else ""
+    if sc is not None and getattr(sc, "sampled", None) is not None:
+        k2 = f", k2 = {sc.controller.k2:.3g}, sampled at {sc.sampled.controller.rate:g} Hz"
     vessel = f", {sc.vessel.name}" if sc is not None else ""
     status = "" if result.success else f" [{result.status.value}]"
     return f"{name}{vessel}{k2}{status}"
@@ -69,11 +71,17 @@ def plot_controls(result: SimulationResult) -> Figure:
     fig = Figure(figsize=(8, 6), layout="constrained")
     axes = fig.subplots(3, 1, sharex=True)
     labels = ("tau_u (N)", "tau_v (N)", "tau_r (N m)")
+    commanded = getattr(result, "tau_command", None)
     for j, ax in enumerate(axes):
-        ax.plot(result.t, result.tau[:, j], color="k")
+        if commanded is not None:
+            ax.plot(result.t, commanded[:, j], "--", color="0.5", label="commanded")
+        ax.plot(result.t, result.tau[:, j], color="k",
+                label="applied" if commanded is not None else None)
         ax.set_ylabel(labels[j])
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("time (s)")
+    if commanded is not None:
+        axes[0].legend(loc="upper right")
     axes[0].set_title(_title(result), fontsize=9)
     return fig
 

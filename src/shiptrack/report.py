@@ -76,13 +76,29 @@ def summarize(result: SimulationResult) -> dict[str, Any]:
             ),
             "peak_control": _axes(np.abs(tau).max(axis=0), _TAU),
             "rms_control": _axes(np.sqrt(np.mean(tau**2, axis=0)), _TAU),
+            "rms_error_after_transient": (
+                _axes(np.sqrt(np.mean(e[late] ** 2, axis=0)), _ERR) if late.any() else None
+            ),
             "wall_time_s": result.wall_time,
-            "solver": {k: (v.item() if hasattr(v, "item") else v) for k, v in result.stats.items()},
+            "solver": {k: _plain(v) for k, v in result.stats.items()},
         }
+    out["loop"] = "sampled" if hasattr(result, "tau_command") else "continuous"
+    out["units"] = dict(result.units)
     if sc is not None:
         out["vessel"] = {"name": sc.vessel.name, "source": sc.vessel.source}
         out["scenario"] = {k: _jsonable(v) for k, v in sc.config.items()}
     return out
+
+
+def _plain(value: Any) -> Any:
+    """numpy scalars and arrays as plain Python numbers and lists, inf/nan as None."""
+    if isinstance(value, np.ndarray):
+        return [_plain(v) for v in value.tolist()]
+    if hasattr(value, "item"):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
 
 
 def _jsonable(value: Any) -> Any:

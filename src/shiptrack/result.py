@@ -99,6 +99,9 @@ class SimulationResult:
     wall_time: float = 0.0
     scenario: Scenario | None = None
 
+    #: Column units, as :data:`COLUMNS`.
+    units = COLUMNS
+
     @property
     def success(self) -> bool:
         """True when the run reached ``t_final`` (``status == "ok"``)."""

@@ -159,11 +159,26 @@ class SampledResult:
     message: str
     stats: dict[str, Any] = field(default_factory=dict)
     wall_time: float = 0.0
+    scenario: Any = None
+
+    #: Column units, as :data:`SAMPLED_COLUMNS`.
+    units = SAMPLED_COLUMNS
 
     @property
     def success(self) -> bool:
         """True when the run reached ``t_final``."""
         return self.status is Status.OK
+
+    @property
+    def tau(self) -> Array:
+        """The force the actuators apply at each tick (N, N, N m): ``tau_applied``."""
+        return self.tau_applied
+
+    def plot(self, kind: str = "errors"):
+        """Plot the run: ``"errors"``, ``"track"`` or ``"controls"`` (commanded and applied)."""
+        from shiptrack import plotting
+
+        return plotting.plot(self, kind)
 
     def rms_error(self, t_from: float = 0.0) -> Array:
         """RMS of the true tracking error over ticks with ``t >= t_from`` (m, m, rad)."""

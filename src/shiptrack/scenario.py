@@ -25,7 +25,8 @@ from shiptrack.disturbance import Disturbance, NoDisturbance, RandomHeldForce
 from shiptrack.reference import Line, Reference, Sinusoid, paper_reference
 from shiptrack.schema import KEYS, ScenarioError, check_value
 from shiptrack.simulate import SimulationOptions
-from shiptrack.vessel import Vessel, preset
+from shiptrack import vessel_library
+from shiptrack.vessel import Vessel
 
 __all__ = [
     "Scenario",
@@ -87,6 +88,9 @@ class Scenario:
         Label.
     config : dict
         The resolved flat ``{key: value}`` table, when built from TOML.
+    sampled : SampledSetup or None
+        The sampled-data loop (``simulation.loop = "sampled"``); ``None`` runs
+        the continuous loop.
     """
 
     vessel: Vessel
@@ -99,6 +103,7 @@ class Scenario:
     report: ReportOptions = field(default_factory=ReportOptions)
     name: str = ""
     config: dict[str, Any] = field(default_factory=dict)
+    sampled: Any = None
 
     def __post_init__(self) -> None:
         for name in ("eta0", "nu0"):
@@ -223,7 +228,18 @@ def scenario_from_dict(flat: dict[str, Any]) -> Scenario:
     for key, spec in KEYS.items():
         cfg.setdefault(key, spec.default)
 
-    vessel = _vessel(cfg, given)
+    loop = cfg["simulation.loop"]
+    if loop == "continuous":
+        stray = sorted(k for k in given if KEYS[k].sampled)
+        if stray:
+            raise ScenarioError(
+                stray[0], 'is used only by the sampled-data loop; set simulation.loop = "sampled"'
+            )
+    elif cfg["controller.feedback"] != "output" and "controller.feedback" in given:
+        raise ScenarioError(
+            "controller.feedback", 'the sampled-data loop is output feedback; use "output"'
+        )
+    vessel, record, overridden = _vessel(cfg, given)
     cfg["vessel.m"] = vessel.M.tolist() if not vessel.is_diagonal else vessel.m.tolist()
     cfg["vessel.d"] = vessel.D.tolist() if not vessel.is_diagonal else vessel.d.tolist()
     reference = _reference(cfg, given)
@@ -241,16 +257,27 @@ def scenario_from_dict(flat: dict[str, Any]) -> Scenario:
         cfg["report.settle_position"], cfg["report.settle_heading"], cfg["report.transient"]
     )
     cfg["vessel.name"] = vessel.name
+    sampled = None
+    if loop == "sampled":
+        from shiptrack.realistic import sampled_setup
+
+        sampled = sampled_setup(
+            cfg, record=record, nominal=vessel, overridden=overridden, reference=reference,
+            controller=controller, disturbance=disturbance,
+            method=cfg["simulation.method"] if "simulation.method" in given else None,
+        )
     return Scenario(
         vessel=vessel, reference=reference, controller=controller,
         eta0=np.array(cfg["initial.eta"]), nu0=np.array(cfg["initial.nu"]),
         disturbance=disturbance, options=options, report=report,
-        name=cfg["meta.name"], config=dict(sorted(cfg.items())),
+        name=cfg["meta.name"], config=dict(sorted(cfg.items())), sampled=sampled,
     )
 
 
-def _vessel(cfg: dict[str, Any], given: set[str]) -> Vessel:
-    base = preset(cfg["vessel.preset"])
+def _vessel(cfg: dict[str, Any], given: set[str]) -> tuple[Vessel, Any, bool]:
+    """The controller's nominal vessel, its library record, and whether m/d were given."""
+    record = vessel_library.load(cfg["vessel.preset"])
+    base = record.vessel()
     M = np.array(cfg["vessel.m"]) if cfg["vessel.m"] is not None else base.M
     D = np.array(cfg["vessel.d"]) if cfg["vessel.d"] is not None else base.D
     changed = [k.split(".")[1] for k in ("vessel.m", "vessel.d") if k in given]
@@ -260,7 +287,8 @@ def _vessel(cfg: dict[str, Any], given: set[str]) -> Vessel:
             Vessel(M=mat if key == "vessel.m" else base.M, D=mat if key == "vessel.d" else base.D)
         except ValueError as exc:
             raise ScenarioError(key, str(exc)) from None
-    return Vessel(M=M, D=D, name=name, source=base.source if not changed else "user supplied")
+    vessel = Vessel(M=M, D=D, name=name, source=base.source if not changed else "user supplied")
+    return vessel, record, bool(changed)
 
 
 def _reference(cfg: dict[str, Any], given: set[str]) -> Reference:

@@ -193,6 +193,8 @@ def simulate(scenario: Scenario) -> SimulationResult:
         and ``message``.  ``status`` is ``ok`` only when the run reached
         ``t_final``.
     """
+    if getattr(scenario, "sampled", None) is not None:
+        return _simulate_sampled(scenario)
     start = time.perf_counter()
     opts = scenario.options
     ctrl = scenario.controller
@@ -277,6 +279,20 @@ def simulate(scenario: Scenario) -> SimulationResult:
         stats=stats, wall_time=time.perf_counter() - start,
     )
 
+
+
+def _simulate_sampled(scenario: Scenario):
+    """The sampled-data loop of ``scenario.sampled`` (issue 3), labelled with the scenario."""
+    from dataclasses import replace
+
+    from shiptrack.sampled_loop import simulate_sampled
+
+    setup = scenario.sampled
+    result = simulate_sampled(
+        setup.controller, setup.plant, scenario.eta0, scenario.nu0, sensors=setup.sensors,
+        actuators=setup.actuators, environment=setup.environment, options=setup.options,
+    )
+    return replace(result, scenario=scenario)
 
 
 def complex_step_jacobian(fun, t: float, y: np.ndarray, h: float = 1e-30) -> np.ndarray:
