@@ -20,12 +20,12 @@ from typing import Any
 
 import numpy as np
 
+from shiptrack import vessel_library
 from shiptrack.controller import AtanTracking
 from shiptrack.disturbance import Disturbance, NoDisturbance, RandomHeldForce
 from shiptrack.reference import Line, Reference, Sinusoid, paper_reference
 from shiptrack.schema import KEYS, ScenarioError, check_value
 from shiptrack.simulate import SimulationOptions
-from shiptrack import vessel_library
 from shiptrack.vessel import Vessel
 
 __all__ = [

@@ -86,7 +86,9 @@ def _s(name, kind, default, unit, doc, **kw) -> Key:
 
 _SENSOR_KEYS = [
     key
-    for sensor, unit, what in (("gnss", "m", "GNSS position"), ("compass", "rad", "Compass heading"))
+    for sensor, unit, what in (
+        ("gnss", "m", "GNSS position"), ("compass", "rad", "Compass heading")
+    )
     for key in (
         _s(f"{sensor}.rate", "float", 10.0, "Hz", f"{what} sample rate.", low=0.0, strict=True,
            high=1e4),
