@@ -40,6 +40,13 @@ def _build_parser() -> argparse.ArgumentParser:
     sub.add_parser("scenarios", help="list the built-in scenarios")
     show = sub.add_parser("show", help="print a built-in scenario's TOML")
     show.add_argument("name")
+    rob = sub.add_parser("robustness",
+                         help="measure the k2 trade-off (noise, disturbance, saturation, model "
+                         "error) and write docs/robustness.md's tables")
+    rob.add_argument("--quick", action="store_true", help="a small sweep (for tests)")
+    rob.add_argument("--out", default=None, help="markdown file to write")
+    rob.add_argument("--workers", type=int, default=None,
+                     help="processes (default: all cores)")
     return parser
 
 
@@ -88,6 +95,13 @@ def main(argv: list[str] | None = None) -> int:
             return _run(args)
         from shiptrack.scenario import builtin_names, builtin_text, load_scenario
 
+        if args.command == "robustness":
+            from shiptrack.robustness import main_robustness
+
+            if args.workers is not None and args.workers < 1:
+                raise ScenarioError("--workers", f"must be >= 1, got {args.workers}")
+            main_robustness(args.quick, args.out, args.workers)
+            return EXIT_OK
         if args.command == "scenarios":
             for name in builtin_names():
                 sc = load_scenario(name)
