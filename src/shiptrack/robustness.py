@@ -112,7 +112,47 @@ variable `theta = Atan f` had to be held off its singularity `|theta_i| = pi/2`
 (`controller.singular_policy = "clip"`); with `"stop"` each of those runs would end as
 `filter_singular` at the first such tick.
 
-SUMMARY
+## Which k2 works on a realistic ship, and why
+
+**Short answer: k2 between about -1.5 and -3 with decimetre-class GNSS noise, widening to
+about -1.5 .. -10 with centimetre-class (RTK) positions. The paper's -3e6 works only with
+noise-free measurements and unlimited thrust.**
+
+1. **Convergence sets the upper end.** No k2 >= -1 converges on the paper's scenario
+   (`tests/test_gain_sign.py`), so k2 < -1 is required.
+2. **Noise sets the lower end.** The filter is a high-gain differentiator: linearised,
+   `Theta/E ~ -|k2| (s + 1)/(s + |k2|)`, so GNSS noise of std `sigma` reaches
+   `theta = Atan f` with gain `|k2|` at high frequency, and `theta` must stay inside
+   `(-pi/2, pi/2)`. Once `|k2| sigma` approaches 1 rad the filter spends most ticks at
+   its singularity (the "ticks clipped" column). With 0.5 m GNSS noise: 8.5 % of ticks at
+   k2 = -1.5, 56 % at -3 and over 90 % from -10 on, and the RMS error grows from
+   0.54 m to 2.6-3.7 m. With 5 cm noise the best gains are -1.5 to -10 (5.6-8.5 cm RMS
+   in x), and from -100 on a fifth of the ticks clip and the error triples. A rule of
+   thumb from these tables: keep `|k2| sigma_GNSS` below about 0.5 rad.
+3. **Disturbances want the opposite.** Under the paper's random force (2e6 N held
+   0.1 s, ideal sensors) the x RMS error falls from 1.83 m at k2 = -1.5 to 0.58 m at -10
+   and 0.24 m at -3e6: rejection needs `|k2|` of the order of the masses, exactly where
+   noise makes the filter unusable. There is no gain that does both on this ship; a
+   wave filter or observer in front of the controller (the baselines issue) is the fix.
+4. **Saturation punishes high gain.** With realistic thrust for the 32 m monohull
+   (250 kN surge, 50 kN sway, 640 kN m yaw, rate limits and 1 s lag; assumed values, see
+   the vessel file) the line-tracking error grows with `|k2|`: 2 cm at k2 = -1.5,
+   1.2 m at -10 and 4.2 m at -3e6, as the commands sit on the limits most of the run.
+5. **Model error** (plant M x 1.3, D x 0.7) leaves a steady along-track error because the
+   law has no integral action: 0.19 m at k2 = -1.5, 0.06 m at -10, 0.012 m at -3e6
+   (unlimited thrust). With thrust limits as well, -1.5 is again best (0.24 m).
+6. **All together** (`realistic-monohull`: 0.5 m GNSS, 0.5 deg compass, limits, Hs 1.5 m,
+   0.5 m/s head current, 10 m/s wind): k2 = -1.5 gives 2.8 m / 0.62 m / 0.042 rad RMS
+   after 40 s, and every larger `|k2|` is worse.
+7. **What no gain fixes.** The controller tracks the full pose, heading included, so it
+   cannot crab into a beam current: 0.5 m/s across the track needs
+   `d22 x 0.5 = 73.5 kN` of sway force against a 50 kN thruster.
+   `shiptrack run realistic-monohull --set current.direction=1.5707963` drifts 25 m off
+   the track in 200 s (19 m RMS) with sway saturated 187 s of 200.
+
+On CyberShip II in a basin (`realistic-cybership2`: 7 mm position noise, Froude-scaled
+sea state, its real non-diagonal M and D), k2 = -1.5 tracks to 12 mm / 7 mm / 5.6 mrad
+RMS: there `|k2| sigma` is 0.01 rad, far from the singularity.
 
 ## Tables
 """
