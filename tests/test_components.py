@@ -109,3 +109,16 @@ def test_last_segment_ends_at_t_final():
 def test_random_force_validation(mag, hold):
     with pytest.raises(ValueError):
         RandomHeldForce(mag, hold)
+
+
+def test_shipped_components_satisfy_the_interfaces():
+    """Every shipped implementation conforms to its role's protocol (interfaces.py)."""
+    from shiptrack import interfaces, load_scenario
+
+    sc = load_scenario("realistic-cybership2")
+    assert isinstance(sc.sampled.controller, interfaces.DiscreteController)
+    for ref in REFERENCES:
+        assert isinstance(ref, interfaces.ReferenceTrajectory)
+    assert isinstance(RandomHeldForce(1.0, 0.1), interfaces.PiecewiseDisturbance)
+    assert isinstance(NoDisturbance(), interfaces.PiecewiseDisturbance)
+    assert not isinstance(object(), interfaces.DiscreteController)
