@@ -40,6 +40,9 @@ def _build_parser() -> argparse.ArgumentParser:
     sub.add_parser("scenarios", help="list the built-in scenarios")
     show = sub.add_parser("show", help="print a built-in scenario's TOML")
     show.add_argument("name")
+    bench = sub.add_parser("bench", help="benchmark the compiled path against scipy and C/CVODE")
+    bench.add_argument("--quick", action="store_true", help="a short run (for tests)")
+    bench.add_argument("--out", default=None, help="JSON file to write")
     rob = sub.add_parser("robustness",
                          help="measure the k2 trade-off (noise, disturbance, saturation, model "
                          "error) and write docs/robustness.md's tables")
@@ -95,6 +98,11 @@ def main(argv: list[str] | None = None) -> int:
             return _run(args)
         from shiptrack.scenario import builtin_names, builtin_text, load_scenario
 
+        if args.command == "bench":
+            from shiptrack.bench import run_bench
+
+            run_bench(quick=args.quick, out=args.out)
+            return EXIT_OK
         if args.command == "robustness":
             from shiptrack.robustness import main_robustness
 

@@ -330,7 +330,13 @@ def _options(cfg: dict[str, Any]) -> SimulationOptions:
         raise ScenarioError(
             "disturbance.hold", f"gives {t_final / hold:.3g} segments; at most 1e6 are allowed"
         )
+    if cfg["simulation.engine"] != "reference" and cfg["simulation.loop"] == "sampled":
+        raise ScenarioError(
+            "simulation.engine", 'the compiled path covers the continuous loop only; use '
+            '"reference" with simulation.loop = "sampled"'
+        )
     return SimulationOptions(
+        engine=cfg["simulation.engine"],
         t_final=t_final, rtol=float(cfg["simulation.rtol"]), atol=float(cfg["simulation.atol"]),
         output_dt=dt, method=cfg["simulation.method"],
         filter_form=cfg["simulation.filter_form"],

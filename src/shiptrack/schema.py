@@ -158,6 +158,11 @@ KEYS: dict[str, Key] = {
            'Filter realisation: "xi" (literal eq 25), "theta" (well-conditioned '
            'theta = Atan f), or "auto" (xi for output feedback with |k2| <= 100).',
            choices=("auto", "theta", "xi")),
+        _k("simulation.engine", "str", "reference", "",
+           '"reference": the readable scipy simulator; "fast": the compiled Radau IIA path '
+           '(numba; the first run compiles for ~10 s, docs/performance.md); "auto": fast '
+           "when already compiled, else reference (compiling in the background).",
+           choices=("reference", "fast", "auto")),
         _k("simulation.divergence_bound", "float", 1e4, "m",
            "End the run as diverged past this position error.", low=0.0, strict=True),
         _k("simulation.max_step", "float", math.inf, "s",

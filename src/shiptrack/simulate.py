@@ -38,7 +38,9 @@ from shiptrack.result import SimulationResult, Status
 if TYPE_CHECKING:
     from shiptrack.scenario import Scenario
 
-__all__ = ["SimulationOptions", "simulate", "XI_FORM_MAX_GAIN", "SINGULAR_MARGIN"]
+__all__ = [
+    "SimulationOptions", "simulate", "simulate_reference", "XI_FORM_MAX_GAIN", "SINGULAR_MARGIN",
+]
 
 #: Largest ``|k2|`` at which ``filter_form="auto"`` integrates the literal xi form.
 XI_FORM_MAX_GAIN = 100.0
@@ -46,6 +48,7 @@ XI_FORM_MAX_GAIN = 100.0
 SINGULAR_MARGIN = 1e-6
 METHODS = ("LSODA", "BDF", "Radau", "RK45", "DOP853")
 FILTER_FORMS = ("auto", "theta", "xi")
+ENGINES = ("reference", "fast", "auto")
 
 
 @dataclass(frozen=True)
@@ -68,6 +71,10 @@ class SimulationOptions:
         The run ends as ``diverged`` when a position error exceeds this, m.
     max_step : float
         Largest integrator step, s (``inf``: no limit).
+    engine : {"reference", "fast", "auto"}
+        ``"reference"``: this module; ``"fast"``: the compiled path
+        (:func:`shiptrack.fast.simulate_fast`); ``"auto"``: fast when already
+        compiled (:func:`shiptrack.fast.simulate_auto`).
     """
 
     t_final: float = 60.0
@@ -78,6 +85,7 @@ class SimulationOptions:
     filter_form: str = "auto"
     divergence_bound: float = 1e4
     max_step: float = math.inf
+    engine: str = "reference"
 
     def __post_init__(self) -> None:
         for name in ("t_final", "rtol", "atol", "output_dt", "divergence_bound"):
@@ -88,6 +96,8 @@ class SimulationOptions:
             raise ValueError(f"max_step must be > 0, got {self.max_step!r}")
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
+        if self.engine not in ENGINES:
+            raise ValueError(f"engine must be one of {ENGINES}, got {self.engine!r}")
         if self.filter_form not in FILTER_FORMS:
             raise ValueError(
                 f"filter_form must be one of {FILTER_FORMS}, got {self.filter_form!r}"
@@ -179,7 +189,28 @@ def _gain_advice(k2: float) -> str:
 
 
 def simulate(scenario: Scenario) -> SimulationResult:
-    """Simulate a scenario's closed loop and return a labelled result.
+    """Simulate a scenario and return a labelled result: the one entry point.
+
+    Runs the sampled-data loop when ``scenario.sampled`` is set (issue 3),
+    else the continuous loop on ``scenario.options.engine``: the reference
+    implementation here (:func:`simulate_reference`) or the compiled path.
+    """
+    if getattr(scenario, "sampled", None) is not None:
+        return _simulate_sampled(scenario)
+    engine = scenario.options.engine
+    if engine == "fast":
+        from shiptrack.fast import simulate_fast
+
+        return simulate_fast(scenario)
+    if engine == "auto":
+        from shiptrack.fast import simulate_auto
+
+        return simulate_auto(scenario)
+    return simulate_reference(scenario)
+
+
+def simulate_reference(scenario: Scenario) -> SimulationResult:
+    """Simulate a scenario's continuous closed loop with scipy and return a labelled result.
 
     Parameters
     ----------
@@ -193,8 +224,6 @@ def simulate(scenario: Scenario) -> SimulationResult:
         and ``message``.  ``status`` is ``ok`` only when the run reached
         ``t_final``.
     """
-    if getattr(scenario, "sampled", None) is not None:
-        return _simulate_sampled(scenario)
     start = time.perf_counter()
     opts = scenario.options
     ctrl = scenario.controller
@@ -224,8 +253,8 @@ def simulate(scenario: Scenario) -> SimulationResult:
         if t1 <= t0:
             continue
         loop.tau_w = forces[i]
-        last = i == len(forces) - 1
-        mask = (grid > t0) & ((grid <= t1) if last else (grid < t1))
+        # (t0, t1]: a sample on a breakpoint belongs to the segment that ends there.
+        mask = (grid > t0) & (grid <= t1)
         with np.errstate(all="ignore"):
             try:
                 sol = solve_ivp(

@@ -17,7 +17,10 @@ if TYPE_CHECKING:
     from shiptrack.scenario import Scenario
     from shiptrack.vessel import Vessel
 
-__all__ = ["pack_params", "pack_reference", "initial_state", "pack_options", "N_OPTIONS"]
+__all__ = [
+    "pack_params", "pack_reference", "initial_state", "pack_options", "scenario_arrays",
+    "N_OPTIONS", "N_PARAMS",
+]
 
 Array = NDArray[np.float64]
 
@@ -26,8 +29,11 @@ _P_M, _P_MINV, _P_D, _P_K2 = 0, 9, 18, 27
 _P_C0, _P_C1, _P_AMP, _P_OMEGA, _P_PHASE = 28, 31, 34, 37, 40
 _P_MC, _P_DC = 43, 52
 N_PARAMS = 61
-#: Options vector: ``[rtol, atol, max_step, divergence_bound, first_step]``.
-N_OPTIONS = 5
+#: Options vector (see :func:`shiptrack.fast.kernels.integrate`):
+#: ``[rtol, atol, max_step, divergence_bound, first_step, max_steps, t_stat]``.
+N_OPTIONS = 7
+#: Default cap on integrator steps per run.
+MAX_STEPS = 10_000_000
 
 
 def pack_reference(reference: Reference, out: Array) -> None:
@@ -89,11 +95,25 @@ def initial_state(eta0: Array, nu0: Array) -> Array:
 
 
 def pack_options(
-    rtol: float, atol: float, max_step: float, divergence_bound: float, first_step: float = 0.0
+    rtol: float,
+    atol: float,
+    max_step: float = math.inf,
+    divergence_bound: float = 1e4,
+    *,
+    first_step: float = 0.0,
+    max_steps: int = MAX_STEPS,
+    t_stat: float = math.inf,
 ) -> Array:
-    """The integrator's options vector; ``max_step = inf`` means no limit, ``first_step = 0`` auto."""
+    """The integrator's options vector.
+
+    ``max_step = inf`` means no limit, ``first_step = 0`` an automatic first
+    step; error maxima are accumulated over samples at ``t >= t_stat``.
+    """
     return np.array(
-        [rtol, atol, max_step if math.isfinite(max_step) else 1e300, divergence_bound, first_step],
+        [
+            rtol, atol, max_step if math.isfinite(max_step) else 1e300, divergence_bound,
+            first_step, float(max_steps), t_stat,
+        ],
         dtype=float,
     )
 

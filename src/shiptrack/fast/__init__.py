@@ -1,0 +1,95 @@
+"""Compiled fast path for the closed loop: single runs and parallel batches.
+
+The reference simulator :func:`shiptrack.simulate` is readable numpy/scipy.
+This package computes the same closed loop (paper eqs 1, 12, 16 with the
+corrections of ``docs/paper-errata.md``, in the well-conditioned ``theta``
+filter form) with ``numba``-compiled kernels and a compiled Radau IIA
+integrator whose inner loop never returns to Python, and runs many
+simulations in parallel over the machine's cores.
+
+Public functions
+----------------
+:func:`simulate_fast`
+    One scenario, returns a :class:`~shiptrack.result.SimulationResult`.
+:func:`simulate_auto`
+    :func:`simulate_fast` when the kernels are compiled, else the reference
+    simulator while a detached process compiles them (for the CLI).
+:func:`simulate_batch`
+    Many scenarios in one call, in parallel; returns a :class:`BatchResult`.
+:func:`monte_carlo`
+    Scenarios in the style of the paper's Figure 2 with seeded random initial
+    poses and disturbances (:func:`derive_seeds` gives the per-run seeds).
+:func:`available`
+    Whether numba can be imported (the fast path needs it).
+
+numba is imported on first use only, so ``import shiptrack.fast`` is cheap
+and works without numba; the kernels are compiled once and cached on disk
+(``cache=True``), never per run.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from typing import TYPE_CHECKING, Any
+
+from shiptrack.fast.seeds import derive_seeds
+
+if TYPE_CHECKING:
+    from shiptrack.fast.api import is_compiled, simulate_fast, warm_up
+    from shiptrack.fast.batch import BatchResult, monte_carlo, simulate_batch
+    from shiptrack.result import SimulationResult
+    from shiptrack.scenario import Scenario
+
+__all__ = [
+    "available",
+    "simulate_fast",
+    "simulate_auto",
+    "is_compiled",
+    "simulate_batch",
+    "monte_carlo",
+    "BatchResult",
+    "derive_seeds",
+    "warm_up",
+]
+
+_LAZY = {
+    "simulate_fast": "shiptrack.fast.api",
+    "is_compiled": "shiptrack.fast.api",
+    "warm_up": "shiptrack.fast.api",
+    "simulate_batch": "shiptrack.fast.batch",
+    "monte_carlo": "shiptrack.fast.batch",
+    "BatchResult": "shiptrack.fast.batch",
+}
+
+
+def available() -> bool:
+    """True when numba is installed, so that the fast path can run."""
+    return importlib.util.find_spec("numba") is not None
+
+
+def simulate_auto(scenario: Scenario) -> SimulationResult:
+    """The fast path when it is compiled and covers ``scenario``, else :func:`shiptrack.simulate`.
+
+    Works without numba (then it is the reference simulator).  See
+    :func:`shiptrack.fast.api.simulate_auto` for the policy: a run never waits
+    for the compiler; a cold cache is filled by a detached process.
+    """
+    if not available():
+        from shiptrack.simulate import simulate_reference
+
+        return simulate_reference(scenario)
+    from shiptrack.fast.api import simulate_auto as _auto
+
+    return _auto(scenario)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        if not available():
+            raise ImportError(
+                "shiptrack.fast needs numba (pip install numba); "
+                "use shiptrack.simulate for the reference simulator"
+            )
+        module = importlib.import_module(_LAZY[name])
+        return getattr(module, name)
+    raise AttributeError(f"module 'shiptrack.fast' has no attribute {name!r}")
