@@ -16,6 +16,14 @@ if TYPE_CHECKING:
 __all__ = ["plot", "plot_errors", "plot_track", "plot_controls", "KINDS"]
 
 
+#: Most points drawn per line; longer runs are strided (the CSV keeps every sample).
+MAX_POINTS = 1500
+
+
+def _stride(n: int) -> slice:
+    return slice(None, None, max(1, -(-n // MAX_POINTS)))
+
+
 def _title(result: SimulationResult) -> str:
     sc = result.scenario
     name = (sc.name or "run") if sc is not None else "run"
@@ -36,10 +44,12 @@ def plot_errors(result: SimulationResult) -> Figure:
     fig = Figure(figsize=(8, 6), layout="constrained")
     ax, ax_log = fig.subplots(2, 1, sharex=True)
     styles = (("x - x_d (m)", "-"), ("y - y_d (m)", "-."), ("psi - psi_d (rad)", ":"))
+    k = _stride(result.t.size)
+    t, e = result.t[k], result.e[k]
     for j, (label, ls) in enumerate(styles):
-        ax.plot(result.t, result.e[:, j], ls, color="k", label=label)
+        ax.plot(t, e[:, j], ls, color="k", label=label)
         with np.errstate(divide="ignore"):
-            ax_log.semilogy(result.t, np.abs(result.e[:, j]), ls, color="k", label=label)
+            ax_log.semilogy(t, np.abs(e[:, j]), ls, color="k", label=label)
     ax.set_ylabel("tracking error (m, rad)")
     ax.legend(loc="upper right")
     ax.grid(alpha=0.3)
@@ -54,8 +64,9 @@ def plot_track(result: SimulationResult) -> Figure:
     """Ship track against the reference in the horizontal plane (east right, north up)."""
     fig = Figure(figsize=(6, 6), layout="constrained")
     ax = fig.subplots()
-    ax.plot(result.eta_d[:, 1], result.eta_d[:, 0], "--", color="0.5", label="reference")
-    ax.plot(result.eta[:, 1], result.eta[:, 0], "-", color="k", label="ship")
+    k = _stride(result.t.size)
+    ax.plot(result.eta_d[k, 1], result.eta_d[k, 0], "--", color="0.5", label="reference")
+    ax.plot(result.eta[k, 1], result.eta[k, 0], "-", color="k", label="ship")
     ax.plot(result.eta[0, 1], result.eta[0, 0], "o", color="k", label="start")
     ax.set_xlabel("y, east (m)")
     ax.set_ylabel("x, north (m)")
@@ -72,10 +83,11 @@ def plot_controls(result: SimulationResult) -> Figure:
     axes = fig.subplots(3, 1, sharex=True)
     labels = ("tau_u (N)", "tau_v (N)", "tau_r (N m)")
     commanded = getattr(result, "tau_command", None)
+    k = _stride(result.t.size)
     for j, ax in enumerate(axes):
         if commanded is not None:
-            ax.plot(result.t, commanded[:, j], "--", color="0.5", label="commanded")
-        ax.plot(result.t, result.tau[:, j], color="k",
+            ax.plot(result.t[k], commanded[k, j], "--", color="0.5", label="commanded")
+        ax.plot(result.t[k], result.tau[k, j], color="k",
                 label="applied" if commanded is not None else None)
         ax.set_ylabel(labels[j])
         ax.grid(alpha=0.3)
