@@ -109,3 +109,36 @@ def test_vessel_wind_data_reaches_the_environment():
     assert sc.sampled.environment.wind is not None
     assert sc.sampled.environment.wind_coefficients is not None
     assert sc.sampled.environment.hull is not None
+
+
+def _bad_values(key):
+    """Invalid TOML literals for a key, derived from its schema entry."""
+    if key.kind == "bool":
+        return ["1", '"true"']
+    if key.kind == "str":
+        return ["5", '"no-such-choice"'] if key.choices else ["5"]
+    bad = ['"x"', "nan"]
+    if key.low is not None:
+        bad.append(repr(key.low - 1.0) if not key.strict else repr(float(key.low)))
+    if key.high is not None:
+        bad.append(repr(key.high * 2 + 1))
+    if key.kind == "int":
+        bad.append("1.5")
+    return bad
+
+
+def _every_new_key():
+    from shiptrack.schema import KEYS
+
+    new = [k for k in KEYS.values() if k.sampled or k.name in ("simulation.loop",
+                                                               "simulation.engine")]
+    return [(k.name, v) for k in new for v in _bad_values(k)]
+
+
+@pytest.mark.parametrize(("name", "value"), _every_new_key())
+def test_every_new_key_rejects_bad_values(name, value, capsys):
+    """Issue 3: each new key's bad values exit 2 with the key named, on one line."""
+    code = main(["run", "realistic-cybership2", "--set", f"{name}={value}"])
+    err = capsys.readouterr().err
+    assert code == 2, (name, value)
+    assert name in err and err.count("\n") == 1 and "Traceback" not in err
