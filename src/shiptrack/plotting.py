@@ -1,6 +1,7 @@
 """Figures of a run: tracking errors (paper Figures 1 and 2), x-y track, controls.
 
-Uses ``matplotlib.figure.Figure`` directly (no pyplot state, no GUI backend).
+Uses ``matplotlib.figure.Figure`` directly (no pyplot state, no GUI backend) and
+fixed margins: constrained layout cost more than half of the plotting time.
 """
 
 from __future__ import annotations
@@ -16,7 +17,8 @@ if TYPE_CHECKING:
 __all__ = ["plot", "plot_errors", "plot_track", "plot_controls", "KINDS"]
 
 
-#: Most points drawn per line; longer runs are strided (the CSV keeps every sample).
+#: Most points drawn per line of the error and track plots; longer runs are strided
+#: (the CSV keeps every sample, and the controls plot draws every sample).
 MAX_POINTS = 1500
 
 
@@ -41,7 +43,8 @@ def plot_errors(result: SimulationResult) -> Figure:
     The top panel is linear (as in the paper); the bottom one shows ``|e|`` on a
     log scale so the exponential convergence is visible.
     """
-    fig = Figure(figsize=(8, 6), layout="constrained")
+    fig = Figure(figsize=(8, 6))
+    fig.subplots_adjust(left=0.1, right=0.97, bottom=0.09, top=0.94, hspace=0.08)
     ax, ax_log = fig.subplots(2, 1, sharex=True)
     styles = (("x - x_d (m)", "-"), ("y - y_d (m)", "-."), ("psi - psi_d (rad)", ":"))
     k = _stride(result.t.size)
@@ -62,7 +65,8 @@ def plot_errors(result: SimulationResult) -> Figure:
 
 def plot_track(result: SimulationResult) -> Figure:
     """Ship track against the reference in the horizontal plane (east right, north up)."""
-    fig = Figure(figsize=(6, 6), layout="constrained")
+    fig = Figure(figsize=(6, 6))
+    fig.subplots_adjust(left=0.13, right=0.96, bottom=0.09, top=0.93)
     ax = fig.subplots()
     k = _stride(result.t.size)
     ax.plot(result.eta_d[k, 1], result.eta_d[k, 0], "--", color="0.5", label="reference")
@@ -79,15 +83,16 @@ def plot_track(result: SimulationResult) -> Figure:
 
 def plot_controls(result: SimulationResult) -> Figure:
     """Commanded surge and sway force (N) and yaw moment (N m) against time."""
-    fig = Figure(figsize=(8, 6), layout="constrained")
+    fig = Figure(figsize=(8, 6))
+    fig.subplots_adjust(left=0.12, right=0.97, bottom=0.09, top=0.94, hspace=0.12)
     axes = fig.subplots(3, 1, sharex=True)
     labels = ("tau_u (N)", "tau_v (N)", "tau_r (N m)")
     commanded = getattr(result, "tau_command", None)
-    k = _stride(result.t.size)
+    # Every sample: the command peaks in the first samples, and striding would hide them.
     for j, ax in enumerate(axes):
         if commanded is not None:
-            ax.plot(result.t[k], commanded[k, j], "--", color="0.5", label="commanded")
-        ax.plot(result.t[k], result.tau[k, j], color="k",
+            ax.plot(result.t, commanded[:, j], "--", color="0.5", label="commanded")
+        ax.plot(result.t, result.tau[:, j], color="k",
                 label="applied" if commanded is not None else None)
         ax.set_ylabel(labels[j])
         ax.grid(alpha=0.3)
