@@ -282,9 +282,10 @@ def _vessel(cfg: dict[str, Any], given: set[str]) -> tuple[Vessel, Any, bool]:
     D = np.array(cfg["vessel.d"]) if cfg["vessel.d"] is not None else base.D
     changed = [k.split(".")[1] for k in ("vessel.m", "vessel.d") if k in given]
     name = base.name + (f" ({' and '.join(changed)} overridden)" if changed else "")
-    for key, mat in (("vessel.m", M), ("vessel.d", D)):
+    # Check each override against the preset's other matrix, so the error names its key.
+    for key, trial in (("vessel.m", {"M": M, "D": base.D}), ("vessel.d", {"M": base.M, "D": D})):
         try:
-            Vessel(M=mat if key == "vessel.m" else base.M, D=mat if key == "vessel.d" else base.D)
+            Vessel(**trial)
         except ValueError as exc:
             raise ScenarioError(key, str(exc)) from None
     vessel = Vessel(M=M, D=D, name=name, source=base.source if not changed else "user supplied")
