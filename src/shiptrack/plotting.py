@@ -6,10 +6,12 @@ fixed margins: constrained layout cost more than half of the plotting time.
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter
 
 if TYPE_CHECKING:
     from shiptrack.result import SimulationResult
@@ -24,6 +26,11 @@ MAX_POINTS = 1500
 
 def _stride(n: int) -> slice:
     return slice(None, None, max(1, -(-n // MAX_POINTS)))
+
+
+def _decade_label(x: float, pos: int | None = None) -> str:
+    """Plain-text decade label, ``1e-6``: mathtext labels cost half the figure's time."""
+    return f"1e{round(math.log10(x)):d}" if x > 0 else ""
 
 
 def _title(result: SimulationResult) -> str:
@@ -56,6 +63,7 @@ def plot_errors(result: SimulationResult) -> Figure:
     ax.set_ylabel("tracking error (m, rad)")
     ax.legend(loc="upper right")
     ax.grid(alpha=0.3)
+    ax_log.yaxis.set_major_formatter(FuncFormatter(_decade_label))
     ax_log.set_ylabel("|error| (m, rad)")
     ax_log.set_xlabel("time (s)")
     ax_log.grid(alpha=0.3, which="both")
