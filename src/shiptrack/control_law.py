@@ -13,6 +13,9 @@ Notation (paper section 3):
 Errata applied (``docs/paper-errata.md``): the ``M_eta`` factor in (14), the
 ``eta_d''`` inside the ``M_eta(...)`` bracket of (14) and (16), the negative
 sign of ``k2``, and the well-conditioned realisation of the filter (24)-(25).
+
+As in :mod:`shiptrack.model`, vectors are the last axis: each function also
+takes stacks of samples (``psi`` (n,), ``e`` (n, 3), ...).
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from shiptrack.model import (
     coriolis_earth_christoffel,
     damping_earth,
     mass_earth,
+    matvec,
     rotation,
     wrap_angle,
 )
@@ -52,7 +56,7 @@ def tracking_error(eta: ArrayLike, eta_d: ArrayLike) -> Array:
     ship turn a full extra circle (erratum E9).
     """
     e = np.array(np.asarray(eta) - np.asarray(eta_d), dtype=np.result_type(eta, eta_d, float))
-    e[2] = wrap_angle(e[2])
+    e[..., 2] = wrap_angle(e[..., 2])
     return e
 
 
@@ -122,11 +126,11 @@ def control_law(
     tau_eta = (
         -k2 * theta / Cf
         - Ae
-        - M_eta @ bracket
-        + coriolis_earth_christoffel(M, psi, alpha) @ alpha
-        + damping_earth(D, psi) @ alpha
+        - matvec(M_eta, bracket)
+        + matvec(coriolis_earth_christoffel(M, psi, alpha), alpha)
+        + matvec(damping_earth(D, psi), alpha)
     )
-    return rotation(psi).T @ tau_eta
+    return matvec(np.swapaxes(rotation(psi), -1, -2), tau_eta)
 
 
 def filter_rate(e: ArrayLike, e_dot: ArrayLike, theta: ArrayLike, k2: float) -> Array:
@@ -168,19 +172,23 @@ def output_filter_rate(e: ArrayLike, theta: ArrayLike, k2: float) -> Array:
     return np.cos(theta) ** 2 * (Ae - theta) + k2 * (Ae + theta)
 
 
-def lyapunov(M_eta: ArrayLike, s: ArrayLike, e: ArrayLike, theta: ArrayLike) -> float:
+def lyapunov(
+    M_eta: ArrayLike, s: ArrayLike, e: ArrayLike, theta: ArrayLike
+) -> float | Array:
     """Lyapunov function ``V`` of eq (13).
 
     ``V = 1/2 s^T M_eta s + sum_i [e_i atan e_i - 1/2 log(1+e_i^2)
     + f_i atan f_i - 1/2 log(1+f_i^2)]``; with ``f = tan theta`` the last two
     terms are ``theta tan theta + log cos theta``, which we evaluate directly.
+    A float for one sample, an array of shape (n,) for stacked samples.
     """
     s = np.asarray(s)
     e = np.asarray(e)
     theta = np.asarray(theta)
     V_e = e * np.arctan(e) - 0.5 * np.log1p(e * e)
     V_f = theta * np.tan(theta) + np.log(np.cos(theta))
-    return float(0.5 * s @ np.asarray(M_eta) @ s + V_e.sum() + V_f.sum())
+    V = 0.5 * np.sum(s * matvec(M_eta, s), axis=-1) + V_e.sum(-1) + V_f.sum(-1)
+    return float(V) if np.ndim(V) == 0 else V
 
 
 def lyapunov_rate(

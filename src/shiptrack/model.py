@@ -7,6 +7,11 @@ Symbols follow Fossen: ``eta = [x, y, psi]`` (earth frame, m, m, rad),
 The mass matrix ``M`` may be any symmetric positive-definite 3x3 matrix; the
 paper's diagonal ``M`` is the special case ``M = diag(m11, m22, m33)``.
 
+Vectors are the last axis and matrices the last two, so every function also
+takes a stack of states (``psi`` of shape ``(n,)``, ``nu`` of shape ``(n, 3)``)
+and returns the stack of results, as numpy's ``@`` does.  The reference
+simulator uses this for its complex-step Jacobian and its post-processing.
+
 Errata (see ``docs/paper-errata.md``):
 
 * The paper prints ``C(nu)`` with the wrong sign.  :func:`coriolis` uses the
@@ -34,9 +39,19 @@ __all__ = [
     "coriolis_earth_christoffel",
     "body_acceleration",
     "wrap_angle",
+    "matvec",
 ]
 
 Array = NDArray[np.float64]
+
+
+def matvec(A: ArrayLike, x: ArrayLike) -> Array:
+    """``A @ x`` over leading axes: ``A`` (..., m, n), ``x`` (..., n) -> (..., m)."""
+    return (np.asarray(A) @ np.asarray(x)[..., None])[..., 0]
+
+
+def _transpose(A: Array) -> Array:
+    return np.swapaxes(A, -1, -2)
 
 # S such that dJ/dpsi = J(psi) @ _S (J is a rotation about the z axis).
 _S = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
@@ -58,7 +73,10 @@ def rotation(psi: float) -> Array:
     ``J`` is orthogonal, so ``J^{-1} = J^T`` and ``J^{-T} = J``.
     """
     c, s = np.cos(psi), np.sin(psi)
-    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]], dtype=np.result_type(c, float))
+    if np.ndim(c) == 0:
+        return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]], dtype=np.result_type(c, float))
+    z, o = np.zeros_like(c), np.ones_like(c)
+    return np.stack((c, -s, z, s, c, z, z, z, o), axis=-1).reshape(c.shape + (3, 3))
 
 
 def rotation_derivative(psi: float, r: float) -> Array:
@@ -77,10 +95,10 @@ def coriolis(M: ArrayLike, nu: ArrayLike) -> Array:
     (the paper prints the negative of this; see :func:`coriolis_as_printed`).
     The surge equation then reads ``m11 u' - m22 v r + d11 u = tau_u``.
     """
-    p = np.asarray(M)[:2] @ np.asarray(nu)
-    return np.array(
-        [[0, 0, -p[1]], [0, 0, p[0]], [p[1], -p[0], 0]], dtype=np.result_type(p, float)
-    )
+    p = matvec(np.asarray(M)[:2], nu)
+    p1, p2 = p[..., 0], p[..., 1]
+    z = np.zeros_like(p1)
+    return np.stack((z, z, -p2, z, z, p1, p2, -p1, z), axis=-1).reshape(p1.shape + (3, 3))
 
 
 def coriolis_as_printed(M: ArrayLike, nu: ArrayLike) -> Array:
@@ -94,7 +112,7 @@ def coriolis_as_printed(M: ArrayLike, nu: ArrayLike) -> Array:
 def mass_earth(M: ArrayLike, psi: float) -> Array:
     """Earth-fixed inertia ``M_eta(psi) = J^{-T} M J^{-1} = J M J^T``, eq (3)."""
     J = rotation(psi)
-    return J @ np.asarray(M) @ J.T
+    return J @ np.asarray(M) @ _transpose(J)
 
 
 def mass_earth_derivative(M: ArrayLike, psi: float) -> Array:
@@ -105,13 +123,13 @@ def mass_earth_derivative(M: ArrayLike, psi: float) -> Array:
     """
     J = rotation(psi)
     M = np.asarray(M)
-    return J @ (_S @ M - M @ _S) @ J.T
+    return J @ (_S @ M - M @ _S) @ _transpose(J)
 
 
 def damping_earth(D: ArrayLike, psi: float) -> Array:
     """Earth-fixed damping ``D_eta(psi) = J D J^T``, eq (3)."""
     J = rotation(psi)
-    return J @ np.asarray(D) @ J.T
+    return J @ np.asarray(D) @ _transpose(J)
 
 
 def coriolis_earth_eq3(M: ArrayLike, psi: float, eta_dot: ArrayLike) -> Array:
@@ -145,10 +163,10 @@ def coriolis_earth_christoffel(M: ArrayLike, psi: float, a: ArrayLike) -> Array:
     """
     a = np.asarray(a)
     dM = mass_earth_derivative(M, psi)
-    w = dM @ a
-    C = 0.5 * a[2] * dM
-    C[:, 2] += 0.5 * w
-    C[2, :] -= 0.5 * w
+    w = matvec(dM, a)
+    C = 0.5 * a[..., 2, None, None] * dM
+    C[..., :, 2] += 0.5 * w
+    C[..., 2, :] -= 0.5 * w
     return C
 
 
@@ -159,6 +177,5 @@ def body_acceleration(
 
     ``tau`` is the total body-frame force (control plus environment), N, N, N m.
     """
-    nu = np.asarray(nu)
-    rhs = np.asarray(tau) - coriolis(M, nu) @ nu - np.asarray(D) @ nu
-    return np.linalg.solve(np.asarray(M), rhs)
+    rhs = np.asarray(tau) - matvec(coriolis(M, nu), nu) - matvec(D, nu)
+    return np.linalg.solve(np.asarray(M), rhs[..., None])[..., 0]

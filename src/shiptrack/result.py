@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from shiptrack import control_law as law
-from shiptrack.model import mass_earth, rotation
+from shiptrack.model import mass_earth, matvec, rotation
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -115,28 +115,23 @@ class SimulationResult:
         """Build a result from raw closed-loop states ``Y = [eta, nu, z]`` (n, 9)."""
         ctrl, ref = scenario.controller, scenario.reference
         form = stats["filter_form"]
-        n = t.size
         eta, nu, z = Y[:, :3], Y[:, 3:6], Y[:, 6:9]
-        eta_d = np.empty((n, 3))
-        e = np.empty((n, 3))
-        tau = np.empty((n, 3))
-        theta = np.empty((n, 3))
-        xi = np.empty((n, 3))
-        V = np.empty(n)
+        # The reference is evaluated sample by sample (its protocol takes a scalar t);
+        # the control law and V are evaluated on the whole stack of samples at once.
+        refs = [ref.evaluate(float(ti)) for ti in t]
+        eta_d, eta_d_dot, eta_d_ddot = (np.array([r[k] for r in refs]).reshape(-1, 3)
+                                        for k in range(3))
         seg = np.clip(np.searchsorted(breaks, t, side="right") - 1, 0, len(forces) - 1)
         tau_w = forces[seg]
-        for i in range(n):
-            ref_i = ref.evaluate(t[i])
-            eta_d[i] = ref_i[0]
-            e_lift = eta[i] - ref_i[0]
-            e[i] = law.tracking_error(eta[i], ref_i[0])
-            theta[i] = z[i] if form == "theta" else z[i] + ctrl.k2 * e_lift
-            xi[i] = theta[i] - ctrl.k2 * e_lift
-            with np.errstate(all="ignore"):
-                tau[i] = ctrl.command(eta[i, 2], e[i], theta[i], ref_i[1], ref_i[2])
-                e_dot = rotation(eta[i, 2]) @ nu[i] - ref_i[1]
-                s = law.filtered_error(e[i], e_dot, theta[i])
-                V[i] = law.lyapunov(mass_earth(ctrl.vessel.M, eta[i, 2]), s, e[i], theta[i])
+        e_lift = eta - eta_d
+        e = law.tracking_error(eta, eta_d)
+        theta = z.copy() if form == "theta" else z + ctrl.k2 * e_lift
+        xi = theta - ctrl.k2 * e_lift
+        with np.errstate(all="ignore"):
+            tau = np.asarray(ctrl.command(eta[:, 2], e, theta, eta_d_dot, eta_d_ddot))
+            e_dot = matvec(rotation(eta[:, 2]), nu) - eta_d_dot
+            s = law.filtered_error(e, e_dot, theta)
+            V = np.asarray(law.lyapunov(mass_earth(ctrl.vessel.M, eta[:, 2]), s, e, theta))
         return cls(
             t=t, eta=eta, nu=nu, eta_d=eta_d, e=e, tau=tau, tau_w=tau_w, theta=theta,
             xi=xi, V=V, status=status, message=message, stats=stats,
