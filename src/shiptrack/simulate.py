@@ -29,10 +29,9 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from shiptrack import control_law as law
-from shiptrack.model import body_acceleration, rotation
+from shiptrack.model import body_acceleration, matvec, rotation
 from shiptrack.result import SimulationResult, Status
 
 if TYPE_CHECKING:
@@ -48,7 +47,7 @@ XI_FORM_MAX_GAIN = 100.0
 SINGULAR_MARGIN = 1e-6
 METHODS = ("LSODA", "BDF", "Radau", "RK45", "DOP853")
 FILTER_FORMS = ("auto", "theta", "xi")
-ENGINES = ("reference", "fast", "auto")
+ENGINES = ("auto", "reference", "fast")
 
 
 @dataclass(frozen=True)
@@ -71,10 +70,13 @@ class SimulationOptions:
         The run ends as ``diverged`` when a position error exceeds this, m.
     max_step : float
         Largest integrator step, s (``inf``: no limit).
-    engine : {"reference", "fast", "auto"}
-        ``"reference"``: this module; ``"fast"``: the compiled path
-        (:func:`shiptrack.fast.simulate_fast`); ``"auto"``: fast when already
-        compiled (:func:`shiptrack.fast.simulate_auto`).
+    engine : {"auto", "reference", "fast"}
+        ``"reference"``: this module (:func:`simulate_reference`); ``"fast"``:
+        the compiled path (:func:`shiptrack.fast.simulate_fast`); ``"auto"``
+        (default): the compiled path when it is already compiled and covers the
+        scenario, else this module (:func:`shiptrack.fast.simulate_auto`).
+        ``result.stats["method"]`` says which ran.  ``method`` and
+        ``filter_form = "xi"`` are options of the reference engine only.
     """
 
     t_final: float = 60.0
@@ -85,7 +87,7 @@ class SimulationOptions:
     filter_form: str = "auto"
     divergence_bound: float = 1e4
     max_step: float = math.inf
-    engine: str = "reference"
+    engine: str = "auto"
 
     def __post_init__(self) -> None:
         for name in ("t_final", "rtol", "atol", "output_dt", "divergence_bound"):
@@ -151,22 +153,23 @@ class _ClosedLoop:
         return law.output_filter_theta(z, e_lift, self.k2)
 
     def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
-        eta, nu, z = y[:3], y[3:6], y[6:9]
+        """``y' = [eta', nu', z']``; ``y`` may be a stack (..., 9) of states at ``t``."""
+        eta, nu, z = y[..., :3], y[..., 3:6], y[..., 6:9]
         eta_d, eta_d_dot, eta_d_ddot = self.ref.evaluate(t)
         e_lift = eta - eta_d
         e = law.tracking_error(eta, eta_d)
-        eta_dot = rotation(eta[2]) @ nu
+        eta_dot = matvec(rotation(eta[..., 2]), nu)
         theta = self.theta(z, e_lift)
-        tau = self.ctrl.command(eta[2], e, theta, eta_d_dot, eta_d_ddot)
+        tau = self.ctrl.command(eta[..., 2], e, theta, eta_d_dot, eta_d_ddot)
         nu_dot = body_acceleration(self.plant.M, self.plant.D, nu, tau + self.tau_w)
         if self.form == "theta":
             z_dot = law.filter_rate(e, eta_dot - eta_d_dot, theta, self.k2)
         else:
             z_dot = law.output_filter_rate(e, theta, self.k2)
-        return np.concatenate((eta_dot, nu_dot, z_dot))
+        return np.concatenate((eta_dot, nu_dot, z_dot), axis=-1)
 
     def jac(self, t: float, y: np.ndarray) -> np.ndarray:
-        return complex_step_jacobian(self.rhs, t, y)
+        return complex_step_jacobian(self.rhs, t, y, vectorized=True)
 
     def singular(self, t: float, y: np.ndarray) -> float:
         eta_d = self.ref.evaluate(t)[0]
@@ -224,6 +227,8 @@ def simulate_reference(scenario: Scenario) -> SimulationResult:
         and ``message``.  ``status`` is ``ok`` only when the run reached
         ``t_final``.
     """
+    from scipy.integrate import solve_ivp  # here, so the compiled path never imports scipy
+
     start = time.perf_counter()
     opts = scenario.options
     ctrl = scenario.controller
@@ -324,14 +329,22 @@ def _simulate_sampled(scenario: Scenario):
     return replace(result, scenario=scenario)
 
 
-def complex_step_jacobian(fun, t: float, y: np.ndarray, h: float = 1e-30) -> np.ndarray:
+def complex_step_jacobian(
+    fun, t: float, y: np.ndarray, h: float = 1e-30, *, vectorized: bool = False
+) -> np.ndarray:
     """Jacobian ``df/dy`` by complex-step differentiation (Squire and Trapp, 1998).
 
     ``J[:, j] = Im f(y + i h e_j) / h`` has no subtractive cancellation, so it is
     exact to round-off for any ``h``; finite differences are not, and their noise
     in the stiff ``k2 s`` term makes implicit solvers stall (issue 4's notes).
+    With ``vectorized=True``, ``fun(t, Y)`` takes the (n, n) stack of perturbed
+    states in one call (row ``j`` is ``y + i h e_j``) and returns the stack of
+    derivatives.
     """
     n = y.size
+    if vectorized:
+        F = fun(t, y + 1j * h * np.eye(n))
+        return np.ascontiguousarray(F.imag.T) / h
     J = np.empty((n, n))
     yc = y.astype(complex)
     for j in range(n):
