@@ -39,7 +39,7 @@ from shiptrack.simulate import (  # noqa: E402
     SimulationOptions,
     _ClosedLoop,
     complex_step_jacobian,
-    simulate,
+    simulate_reference,
 )
 from shiptrack.vessel import Vessel, monohull_32m, monohull_32m_ocr  # noqa: E402
 
@@ -227,6 +227,24 @@ def test_unsupported_reference_is_refused():
         simulate_fast(scenario(reference=Circle()))
 
 
+def test_a_subclassed_reference_runs_on_the_reference_engine():
+    """A Sinusoid subclass with its own evaluate() is not what the kernels compute."""
+    import shiptrack.fast as fast
+    from shiptrack.reference import Sinusoid
+
+    class Shifted(Sinusoid):
+        def evaluate(self, t):
+            eta_d, v, a = super().evaluate(t)
+            return eta_d + 1.0, v, a
+
+    sc = scenario(-10.0, reference=Shifted(amplitude=[10, 10, 0.5], omega=0.3,
+                                           phase=[0, np.pi / 2, 0]), t_final=1.0)
+    assert "Shifted" in fast.unsupported(sc)
+    r = fast.simulate_auto(sc)
+    assert r.stats["method"] == "BDF"
+    np.testing.assert_allclose(r.eta_d[0], sc.reference.evaluate(0.0)[0])
+
+
 # ---------------------------------------------------------------------------
 # whole runs against shiptrack.simulate
 # ---------------------------------------------------------------------------
@@ -239,7 +257,7 @@ def test_paper_scenario_agrees_with_reference(k2, feedback):
     if feedback == "output":
         # the reference integrates the literal xi filter at small |k2|: same trajectory
         sc = dataclasses.replace(sc, options=dataclasses.replace(sc.options, rtol=1e-11))
-    fast, ref = simulate_fast(sc), simulate(sc)
+    fast, ref = simulate_fast(sc), simulate_reference(sc)
     assert fast.status is Status.OK
     assert fast.stats["method"] == "radau5-compiled"
     assert_runs_agree(fast, ref)
@@ -258,7 +276,7 @@ def test_paper_fig2_disturbance_agrees_with_reference():
         rtol=1e-9,
         atol=1e-11,
     )
-    fast, ref = simulate_fast(sc), simulate(sc)
+    fast, ref = simulate_fast(sc), simulate_reference(sc)
     assert fast.stats["segments"] == 10
     assert_runs_agree(fast, ref)
     # the fast path samples every grid point, also those on a breakpoint
@@ -275,12 +293,12 @@ def test_randomised_scenarios_agree_with_reference(case):
     dist = RandomHeldForce(rng.uniform(0, 2e6, 3), rng.uniform(0.05, 0.5), seed=case)
     sc = scenario(k2, vessel=vessel, reference=ref, eta0=eta0, disturbance=dist, t_final=1.5,
                   output_dt=0.05, rtol=1e-9, atol=1e-11)
-    assert_runs_agree(simulate_fast(sc), simulate(sc))
+    assert_runs_agree(simulate_fast(sc), simulate_reference(sc))
 
 
 def test_heading_error_is_wrapped_like_the_reference():
     sc = scenario(-100.0, eta0=(5.0, 5.0, 0.5 + 2 * np.pi), t_final=3.0, output_dt=0.05)
-    fast, ref = simulate_fast(sc), simulate(sc)
+    fast, ref = simulate_fast(sc), simulate_reference(sc)
     assert_runs_agree(fast, ref)
     assert fast.e[0, 2] == pytest.approx(0.5)
     # wrapped: the ship does not turn a full circle back to psi_d
@@ -289,7 +307,7 @@ def test_heading_error_is_wrapped_like_the_reference():
 
 def test_positive_gain_ends_in_filter_singularity_like_the_reference():
     sc = scenario(+3e6, t_final=0.01, rtol=1e-8, atol=1e-10)
-    fast, ref = simulate_fast(sc), simulate(sc)
+    fast, ref = simulate_fast(sc), simulate_reference(sc)
     assert ref.status is Status.FILTER_SINGULAR
     assert fast.status is Status.FILTER_SINGULAR
     assert fast.t[-1] == pytest.approx(ref.t[-1], rel=1e-3)
@@ -301,7 +319,7 @@ def test_positive_gain_ends_in_filter_singularity_like_the_reference():
 def test_divergence_bound_ends_the_run_like_the_reference():
     # at k2 = 0 (no convergence) the position error grows past a 6 m bound in ~3 s
     sc = scenario(0.0, t_final=10.0, rtol=1e-8, atol=1e-10, divergence_bound=6.0)
-    fast, ref = simulate_fast(sc), simulate(sc)
+    fast, ref = simulate_fast(sc), simulate_reference(sc)
     assert ref.status is Status.DIVERGED
     assert fast.status is Status.DIVERGED
     assert fast.t[-1] == pytest.approx(ref.t[-1], abs=1e-6)
@@ -311,7 +329,7 @@ def test_divergence_bound_ends_the_run_like_the_reference():
 
 def test_initial_error_beyond_the_bound_is_diverged_at_t0_like_the_reference():
     sc = scenario(-3e6, t_final=1.0, divergence_bound=4.0)
-    fast, ref = simulate_fast(sc), simulate(sc)
+    fast, ref = simulate_fast(sc), simulate_reference(sc)
     assert ref.status is Status.DIVERGED and fast.status is Status.DIVERGED
     assert fast.t.tolist() == ref.t.tolist() == [0.0]
 
@@ -394,17 +412,51 @@ def test_seeds_are_deterministic_per_run():
 
 def test_simulate_auto_uses_the_fast_path_once_compiled(monkeypatch):
     import shiptrack.fast as fast
-    from shiptrack.fast import api
+    from shiptrack.fast import api, policy
 
     sc = scenario(-3e6, t_final=0.2, output_dt=0.05)
     api.warm_up()
-    monkeypatch.setattr(api, "is_compiled", lambda: True)
+    assert policy.compiled()  # warm_up wrote the marker and numba's cache has the kernels
     assert fast.simulate_auto(sc).stats["method"] == "radau5-compiled"
-    monkeypatch.setattr(api, "is_compiled", lambda: False)
-    monkeypatch.setenv("SHIPTRACK_NO_BACKGROUND_COMPILE", "1")
-    ref = fast.simulate_auto(sc)
-    assert ref.stats["method"] == sc.options.method
+    monkeypatch.setattr(policy, "compiled", lambda: False)
+    started = []
+    monkeypatch.setattr(policy, "compile_in_background", lambda: started.append(1))
+    monkeypatch.delenv("SHIPTRACK_NO_BACKGROUND_COMPILE", raising=False)
+    ref = fast.simulate_auto(sc)  # a library call never starts a compiler by itself
+    assert ref.stats["method"] == sc.options.method and started == []
     assert_runs_agree(simulate_fast(sc), ref)
+    fast.simulate_auto(sc, compile_missing=True)
+    assert started == [1]
+    monkeypatch.setenv("SHIPTRACK_NO_BACKGROUND_COMPILE", "1")
+    fast.simulate_auto(sc, compile_missing=True)
+    assert started == [1]
+
+
+@pytest.mark.parametrize(
+    ("option", "value"), [("method", "LSODA"), ("filter_form", "xi")]
+)
+def test_auto_runs_reference_options_on_the_reference(option, value):
+    import shiptrack.fast as fast
+
+    sc = scenario(-10.0, feedback="output", t_final=0.5, output_dt=0.1, **{option: value})
+    assert option in (fast.unsupported(sc) or "")
+    r = fast.simulate_auto(sc)
+    assert r.stats["method"] == sc.options.method
+    assert r.stats["filter_form"] == "xi"  # output feedback at |k2| <= 100
+    with pytest.raises(TypeError, match=option):
+        simulate_fast(sc)
+
+
+def test_marker_names_the_cache_it_vouches_for(monkeypatch, tmp_path):
+    """A marker is per NUMBA_CACHE_DIR: an empty cache directory is cold without numba."""
+    from shiptrack.fast import policy
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "empty-cache"))
+    path = policy.marker_path()
+    assert path is not None and path.parent == tmp_path / "empty-cache"
+    assert not policy.compiled()
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "other"))
+    assert policy.marker_path() != path
 
 
 def test_near_singular_boundary_layer_is_not_taken_for_a_singularity():
@@ -413,7 +465,7 @@ def test_near_singular_boundary_layer_is_not_taken_for_a_singularity():
     # the pi/2 - 1e-6 threshold and end the run as filter_singular.
     base = scenario(-3e6, feedback="output", t_final=4e-7, output_dt=2e-9, rtol=1e-8, atol=1e-8)
     sc = monte_carlo(base, 141, seed=2024, magnitude=(2e6, 2e6, 2e7), hold=0.1)[140]
-    fast, ref = simulate_fast(sc), simulate(sc)
+    fast, ref = simulate_fast(sc), simulate_reference(sc)
     assert ref.status is Status.OK and fast.status is Status.OK
     np.testing.assert_allclose(
         np.abs(fast.theta).max(axis=0), np.abs(ref.theta).max(axis=0), rtol=0, atol=1e-5
@@ -425,7 +477,8 @@ def test_cli_engine_fast_matches_reference(tmp_path, capsys):
     from shiptrack.cli import main
 
     common = ["run", "paper-fig2", "--no-figures", "--set", "simulation.t_final=3.0"]
-    assert main([*common, "--out", str(tmp_path / "ref")]) == 0
+    ref_args = [*common, "--set", 'simulation.engine="reference"']
+    assert main([*ref_args, "--out", str(tmp_path / "ref")]) == 0
     fast_args = [*common, "--set", 'simulation.engine="fast"']
     assert main([*fast_args, "--out", str(tmp_path / "fast")]) == 0
     ref = np.genfromtxt(tmp_path / "ref" / "timeseries.csv", delimiter=",", names=True)
@@ -434,4 +487,27 @@ def test_cli_engine_fast_matches_reference(tmp_path, capsys):
     for col in ("x", "y", "psi"):
         assert np.abs(ref[col] - fast[col]).max() < 1e-6
     summary = json.loads((tmp_path / "fast" / "summary.json").read_text())
+    assert summary["solver"]["method"] == "radau5-compiled"
+    assert "engine: compiled Radau IIA" in capsys.readouterr().out
+
+
+def test_cli_auto_engine_compiles_in_the_background_when_cold(tmp_path, capsys, monkeypatch):
+    """The default engine runs the reference on a cold cache and starts the compiler once."""
+    from shiptrack.cli import main
+    from shiptrack.fast import policy
+
+    started = []
+    monkeypatch.setattr(policy, "compiled", lambda: False)
+    monkeypatch.setattr(policy, "compile_in_background", lambda: started.append(1))
+    monkeypatch.delenv("SHIPTRACK_NO_BACKGROUND_COMPILE", raising=False)
+    args = ["run", "paper-fig1", "--no-figures", "--set", "simulation.t_final=0.5"]
+    assert main([*args, "--out", str(tmp_path / "cold")]) == 0
+    assert started == [1]
+    assert "compiling in the background" in capsys.readouterr().out
+    summary = json.loads((tmp_path / "cold" / "summary.json").read_text())
+    assert summary["solver"]["method"] == "BDF"
+    monkeypatch.setattr(policy, "compiled", lambda: True)
+    assert main([*args, "--out", str(tmp_path / "warm")]) == 0
+    assert started == [1]
+    summary = json.loads((tmp_path / "warm" / "summary.json").read_text())
     assert summary["solver"]["method"] == "radau5-compiled"

@@ -16,7 +16,7 @@ from shiptrack import control_law as law
 from shiptrack.controller import AtanTracking
 from shiptrack.reference import paper_reference
 from shiptrack.scenario import Scenario
-from shiptrack.simulate import SimulationOptions, simulate
+from shiptrack.simulate import SimulationOptions, simulate_reference
 from shiptrack.vessel import monohull_32m_ocr
 
 V_OCR = monohull_32m_ocr()
@@ -29,7 +29,7 @@ def _run(k2, feedback, form, t_final, eta0=ETA0, nu0=(0.0, 0.0, 0.0), rtol=1e-10
                   eta0=np.asarray(eta0, dtype=float), nu0=np.asarray(nu0, dtype=float),
                   options=SimulationOptions(t_final=t_final, rtol=rtol, atol=atol,
                                             filter_form=form))
-    r = simulate(sc)
+    r = simulate_reference(sc)
     assert r.status.value == "ok", r.message
     if form != "auto":
         assert r.stats["filter_form"] == form

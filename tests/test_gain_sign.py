@@ -15,7 +15,7 @@ import pytest
 from shiptrack.controller import AtanTracking
 from shiptrack.reference import paper_reference
 from shiptrack.scenario import Scenario
-from shiptrack.simulate import SimulationOptions, simulate
+from shiptrack.simulate import SimulationOptions, simulate_reference
 from shiptrack.vessel import monohull_32m, monohull_32m_ocr
 
 
@@ -25,7 +25,7 @@ def _paper_run(k2, t_final, vessel=None, feedback="output"):
     sc = Scenario(vessel=v, reference=paper_reference(), controller=AtanTracking(v, k2, feedback),
                   eta0=np.array([5.0, 5.0, 0.5]), nu0=np.zeros(3),
                   options=SimulationOptions(t_final=t_final, rtol=1e-8, atol=1e-10))
-    return simulate(sc)
+    return simulate_reference(sc)
 
 
 @pytest.mark.parametrize("feedback", ["output", "full-state"])

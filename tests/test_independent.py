@@ -17,7 +17,7 @@ import independent_impl as ind
 from shiptrack.controller import AtanTracking
 from shiptrack.reference import Line, Sinusoid, paper_reference
 from shiptrack.scenario import Scenario
-from shiptrack.simulate import SimulationOptions, simulate
+from shiptrack.simulate import SimulationOptions, simulate_reference
 from shiptrack.vessel import Vessel, monohull_32m, monohull_32m_ocr
 
 T_FINAL = 10.0
@@ -70,7 +70,7 @@ def _shiptrack(vessel, ref, k2, feedback, eta0, nu0, t_final=T_FINAL, rtol=1e-10
                   eta0=np.array(eta0), nu0=np.array(nu0),
                   options=SimulationOptions(t_final=t_final, rtol=rtol, atol=atol,
                                             output_dt=0.05))
-    r = simulate(sc)
+    r = simulate_reference(sc)
     assert r.status.value == "ok", r.message
     return r
 

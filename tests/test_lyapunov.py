@@ -21,7 +21,7 @@ from shiptrack.controller import AtanTracking
 from shiptrack.disturbance import RandomHeldForce
 from shiptrack.reference import paper_reference
 from shiptrack.scenario import Scenario
-from shiptrack.simulate import SimulationOptions, simulate
+from shiptrack.simulate import SimulationOptions, simulate_reference
 from shiptrack.vessel import monohull_32m, monohull_32m_ocr
 
 REF = paper_reference()
@@ -173,7 +173,7 @@ def test_V_decreases_monotonically_on_paper_scenario(k2):
     sc = Scenario(vessel=v, reference=REF, controller=AtanTracking(v, k2, "output"),
                   eta0=np.array([5.0, 5.0, 0.5]), nu0=np.zeros(3),
                   options=SimulationOptions(t_final=20.0, rtol=1e-8, atol=1e-10))
-    r = simulate(sc)
+    r = simulate_reference(sc)
     assert r.status.value == "ok"
     V = r.V
     assert V[0] > 1e6
@@ -259,7 +259,7 @@ def test_disturbance_error_is_empirical_and_scales_with_magnitude():
                       eta0=ed.copy(), nu0=model.rotation(ed[2]).T @ ed_dot,
                       disturbance=RandomHeldForce(magnitude=mag, hold=0.1, seed=1),
                       options=SimulationOptions(t_final=3.0, rtol=1e-8, atol=1e-10))
-        r = simulate(sc)
+        r = simulate_reference(sc)
         assert r.status.value == "ok"
         assert abs(r.V[0]) < 1e-12
         peaks[mag] = np.abs(r.e).max(axis=0)

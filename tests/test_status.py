@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from shiptrack import Status, load_scenario, simulate
+from shiptrack import Status, load_scenario
 from shiptrack.reference import Sinusoid
+from shiptrack.simulate import simulate_reference
 
 
 def test_divergence_ends_with_diverged_status():
     """A slightly positive k2 (no singularity yet) drives the ship away: 'diverged'."""
-    r = simulate(load_scenario("paper-fig1", {
+    r = simulate_reference(load_scenario("paper-fig1", {
         "controller.k2": 1e-3, "simulation.t_final": 60.0,
         "simulation.divergence_bound": 100.0,
     }))
@@ -21,7 +22,7 @@ def test_divergence_ends_with_diverged_status():
 
 
 def test_start_beyond_divergence_bound_is_diverged_at_t0():
-    r = simulate(load_scenario("paper-fig1", {"simulation.divergence_bound": 1.0}))
+    r = simulate_reference(load_scenario("paper-fig1", {"simulation.divergence_bound": 1.0}))
     assert r.status is Status.DIVERGED
     assert r.t[-1] == 0.0
 
@@ -41,7 +42,7 @@ def test_solver_failure_is_a_result():
     ref = _BrokenReference(amplitude=[10, 10, 0.5], omega=0.3, phase=[0, np.pi / 2, 0])
     from dataclasses import replace
 
-    r = simulate(replace(sc, reference=ref))
+    r = simulate_reference(replace(sc, reference=ref))
     assert r.status is Status.SOLVER_FAILED
     assert r.message.startswith("solver failed") or "raised" in r.message
     assert r.t[-1] <= 1.0 + 1e-9
@@ -49,7 +50,7 @@ def test_solver_failure_is_a_result():
 
 
 def test_filter_singularity_status_for_printed_gain():
-    r = simulate(load_scenario("paper-fig1-as-printed"))
+    r = simulate_reference(load_scenario("paper-fig1-as-printed"))
     assert r.status is Status.FILTER_SINGULAR
     assert np.abs(r.theta[-1]).max() >= np.pi / 2 - 1e-3
     assert r.t[-1] < 1e-5

@@ -18,7 +18,7 @@ from shiptrack.model import (
 )
 from shiptrack.reference import Sinusoid
 from shiptrack.scenario import Scenario
-from shiptrack.simulate import SimulationOptions, simulate
+from shiptrack.simulate import SimulationOptions, simulate_reference
 from shiptrack.vessel import monohull_32m, monohull_32m_ocr
 
 NAMES = ["cybership2", "monohull-32m", "monohull-32m-ocr", "pettersen-nijmeijer-model-ship",
@@ -139,7 +139,7 @@ def test_corrected_controller_converges_on_cybership2_with_its_coupled_M():
     sc = Scenario(vessel=v, reference=ref, controller=AtanTracking(v, -50.0, "full-state"),
                   eta0=np.array([0.3, 1.2, 0.1]), nu0=np.zeros(3),
                   options=SimulationOptions(t_final=40.0))
-    r = simulate(sc)
+    r = simulate_reference(sc)
     assert r.success, r.message
     assert np.max(np.abs(r.e[-1])) < 1e-3
     # V decreases monotonically along the run (Lyapunov)

@@ -37,6 +37,8 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", type=Path, default=None,
                      help="output directory (default: out/<scenario name>)")
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    sub.add_parser("compile", help="compile the fast path into numba's cache now (about 12 s "
+                   "once; shiptrack run otherwise does it in the background)")
     sub.add_parser("scenarios", help="list the built-in scenarios")
     show = sub.add_parser("show", help="print a built-in scenario's TOML")
     show.add_argument("name")
@@ -53,6 +55,28 @@ def _build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _engine_line(scenario, result) -> str:
+    """Which simulator ran, and why (the ``auto`` engine picks one)."""
+    method = result.stats.get("method", "?")
+    if scenario.sampled is not None:
+        return f"sampled-data loop (plant: {method})"
+    if method == "radau5-compiled":
+        return "compiled Radau IIA (fast path)"
+    line = f"reference (scipy {method})"
+    if scenario.options.engine == "auto":
+        from shiptrack.fast import available, unsupported
+
+        why = unsupported(scenario)
+        if why is not None:
+            line += f"; the fast path does not cover this scenario: {why}"
+        elif not available():
+            line += "; numba is not installed, so the fast path is off"
+        else:
+            line += ("; the fast path was not compiled yet, it is compiling in the "
+                     "background for the next run")
+    return line
+
+
 def _run(args: argparse.Namespace) -> int:
     from shiptrack.scenario import load_scenario
     from shiptrack.simulate import simulate
@@ -64,7 +88,12 @@ def _run(args: argparse.Namespace) -> int:
         from shiptrack.schema import ScenarioError
 
         raise ScenarioError("--out", f"{out} exists and is not a directory")
-    result = simulate(scenario)
+    if scenario.sampled is None and scenario.options.engine == "auto":
+        from shiptrack.fast import simulate_auto
+
+        result = simulate_auto(scenario, compile_missing=True)
+    else:
+        result = simulate(scenario)
     from shiptrack.output import write_run
 
     summary = write_run(result, out, figures=not args.no_figures)
@@ -83,6 +112,7 @@ def _run(args: argparse.Namespace) -> int:
     print(
         f"  final error: x {e['x_m']:.3e} m, y {e['y_m']:.3e} m, psi {e['psi_rad']:.3e} rad"
     )
+    print(f"  engine: {_engine_line(scenario, result)}")
     print(f"  wrote {out}/ (timeseries.csv, summary.json"
           f"{', figures' if not args.no_figures else ''}) in {total:.2f} s")
     return EXIT_OK if result.success else EXIT_RUN_FAILED
@@ -98,6 +128,10 @@ def main(argv: list[str] | None = None) -> int:
             return _run(args)
         from shiptrack.scenario import builtin_names, builtin_text, load_scenario
 
+        if args.command == "compile":
+            from shiptrack.fast.compile import main as compile_main
+
+            return compile_main([])
         if args.command == "bench":
             from shiptrack.bench import run_bench
 

@@ -331,11 +331,23 @@ def _options(cfg: dict[str, Any]) -> SimulationOptions:
         raise ScenarioError(
             "disturbance.hold", f"gives {t_final / hold:.3g} segments; at most 1e6 are allowed"
         )
-    if cfg["simulation.engine"] != "reference" and cfg["simulation.loop"] == "sampled":
+    if cfg["simulation.engine"] == "fast" and cfg["simulation.loop"] == "sampled":
         raise ScenarioError(
             "simulation.engine", 'the compiled path covers the continuous loop only; use '
-            '"reference" with simulation.loop = "sampled"'
+            '"reference" or "auto" with simulation.loop = "sampled"'
         )
+    if cfg["simulation.engine"] == "fast" and cfg["simulation.loop"] == "continuous":
+        for key, value, allowed in (
+            ("simulation.method", cfg["simulation.method"], ("BDF",)),
+            ("simulation.filter_form", cfg["simulation.filter_form"], ("auto", "theta")),
+        ):
+            if value not in allowed:
+                raise ScenarioError(
+                    key, f'{value!r} is a reference-engine option; the compiled path '
+                    'integrates the theta form with its own Radau IIA method. Use '
+                    'simulation.engine = "reference" (or "auto", which picks it) for '
+                    f'{value!r}, or {" / ".join(map(repr, allowed))} with "fast"'
+                )
     return SimulationOptions(
         engine=cfg["simulation.engine"],
         t_final=t_final, rtol=float(cfg["simulation.rtol"]), atol=float(cfg["simulation.atol"]),

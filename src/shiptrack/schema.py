@@ -152,16 +152,20 @@ KEYS: dict[str, Key] = {
         _k("simulation.output_dt", "float", 0.01, "s",
            "Spacing of output samples; the output always holds 0 and t_final.",
            low=0.0, strict=True),
-        _k("simulation.method", "str", "BDF", "", "solve_ivp method.",
+        _k("simulation.method", "str", "BDF", "",
+           "solve_ivp method of the reference engine.",
            choices=("LSODA", "BDF", "Radau", "RK45", "DOP853")),
         _k("simulation.filter_form", "str", "auto", "",
            'Filter realisation: "xi" (literal eq 25), "theta" (well-conditioned '
            'theta = Atan f), or "auto" (xi for output feedback with |k2| <= 100).',
            choices=("auto", "theta", "xi")),
-        _k("simulation.engine", "str", "reference", "",
+        _k("simulation.engine", "str", "auto", "",
            '"reference": the readable scipy simulator; "fast": the compiled Radau IIA path '
-           '(numba; the first run compiles for ~10 s, docs/performance.md); "auto": fast '
-           "when already compiled, else reference (compiling in the background).",
+           '(numba; compiling takes about 12 s once, docs/performance.md); "auto": fast when '
+           "it is compiled and covers the scenario, else reference (shiptrack run then "
+           "compiles in the background for the next run). The method and the xi filter "
+           "form are reference options: auto runs the reference for method other than BDF "
+           'or filter_form = "xi"; "fast" rejects them. The summary records which ran.',
            choices=("reference", "fast", "auto")),
         _k("simulation.divergence_bound", "float", 1e4, "m",
            "End the run as diverged past this position error.", low=0.0, strict=True),

@@ -13,7 +13,9 @@ Public functions
     One scenario, returns a :class:`~shiptrack.result.SimulationResult`.
 :func:`simulate_auto`
     :func:`simulate_fast` when the kernels are compiled, else the reference
-    simulator while a detached process compiles them (for the CLI).
+    simulator (``shiptrack run`` then compiles them in a detached process).
+    This is ``simulation.engine = "auto"``, the default (see
+    :mod:`shiptrack.fast.policy`).
 :func:`simulate_batch`
     Many scenarios in one call, in parallel; returns a :class:`BatchResult`.
 :func:`monte_carlo`
@@ -32,18 +34,18 @@ from __future__ import annotations
 import importlib.util
 from typing import TYPE_CHECKING, Any
 
+from shiptrack.fast.policy import simulate_auto, unsupported
 from shiptrack.fast.seeds import derive_seeds
 
 if TYPE_CHECKING:
     from shiptrack.fast.api import is_compiled, simulate_fast, warm_up
     from shiptrack.fast.batch import BatchResult, monte_carlo, simulate_batch
-    from shiptrack.result import SimulationResult
-    from shiptrack.scenario import Scenario
 
 __all__ = [
     "available",
     "simulate_fast",
     "simulate_auto",
+    "unsupported",
     "is_compiled",
     "simulate_batch",
     "monte_carlo",
@@ -65,22 +67,6 @@ _LAZY = {
 def available() -> bool:
     """True when numba is installed, so that the fast path can run."""
     return importlib.util.find_spec("numba") is not None
-
-
-def simulate_auto(scenario: Scenario) -> SimulationResult:
-    """The fast path when it is compiled and covers ``scenario``, else :func:`shiptrack.simulate`.
-
-    Works without numba (then it is the reference simulator).  See
-    :func:`shiptrack.fast.api.simulate_auto` for the policy: a run never waits
-    for the compiler; a cold cache is filled by a detached process.
-    """
-    if not available():
-        from shiptrack.simulate import simulate_reference
-
-        return simulate_reference(scenario)
-    from shiptrack.fast.api import simulate_auto as _auto
-
-    return _auto(scenario)
 
 
 def __getattr__(name: str) -> Any:

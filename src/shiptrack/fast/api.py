@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 import time
 from typing import TYPE_CHECKING
 
@@ -13,6 +11,7 @@ from numpy.typing import NDArray
 
 from shiptrack.fast import kernels as _k
 from shiptrack.fast.params import scenario_arrays
+from shiptrack.fast.policy import mark_compiled, unsupported
 from shiptrack.result import SimulationResult, Status
 from shiptrack.simulate import output_grid
 
@@ -20,11 +19,13 @@ if TYPE_CHECKING:
     from shiptrack.scenario import Scenario
 
 __all__ = [
-    "simulate_fast", "simulate_auto", "unsupported", "is_compiled", "compile_in_background",
-    "integrate_arrays", "derived_signals", "status_of", "warm_up", "METHOD",
+    "simulate_fast", "unsupported", "is_compiled", "integrate_arrays", "derived_signals",
+    "status_of", "warm_up", "METHOD",
 ]
 
 Array = NDArray[np.float64]
+
+_MARKED = False
 
 #: ``stats["method"]`` of fast-path results.
 METHOD = "radau5-compiled"
@@ -87,6 +88,10 @@ def integrate_arrays(
     status = _k.integrate(
         y0, p, breaks, forces, forces.shape[0], grid, opts, out_t, out_y, stats, err_max, True
     )
+    global _MARKED
+    if not _MARKED:  # the kernels are in numba's cache now (compiled or loaded)
+        mark_compiled()
+        _MARKED = True
     n = int(stats[_k.S_NOUT])
     return int(status), out_t[:n], out_y[:n], stats
 
@@ -159,26 +164,6 @@ def _result(
         message=_message(status, float(t[-1]), ctrl.k2, scenario.options.divergence_bound),
         stats=stats, wall_time=wall, scenario=scenario,
     )
-
-
-def unsupported(scenario: Scenario) -> str | None:
-    """Why the fast path cannot run ``scenario``, or None when it can.
-
-    The fast path covers the continuous closed loop of :func:`shiptrack.simulate`
-    with a :class:`~shiptrack.reference.Sinusoid` or
-    :class:`~shiptrack.reference.Line` reference and any piecewise-constant
-    disturbance; not the sampled-data loop (``scenario.sampled``).
-    """
-    from shiptrack.reference import Line, Sinusoid
-
-    if getattr(scenario, "sampled", None) is not None:
-        return "the sampled-data loop (scenario.sampled) is not compiled; use shiptrack.simulate"
-    if not isinstance(scenario.reference, (Sinusoid, Line)):
-        return (
-            "the fast path supports Sinusoid and Line references, got "
-            f"{type(scenario.reference).__name__}"
-        )
-    return None
 
 
 def simulate_fast(scenario: Scenario) -> SimulationResult:
@@ -255,38 +240,3 @@ def is_compiled() -> bool:
     cache_file = getattr(getattr(_k.integrate, "_cache", None), "_cache_file", None)
     index = getattr(cache_file, "_index_path", None)
     return bool(index) and os.path.exists(index)
-
-
-def compile_in_background() -> subprocess.Popen:
-    """Compile the kernels into numba's cache in a detached child process.
-
-    The child runs :func:`warm_up` and exits; the caller does not wait for it.
-    """
-    return subprocess.Popen(
-        [sys.executable, "-c", "from shiptrack.fast.api import warm_up; warm_up()"],
-        stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-        start_new_session=True,
-    )
-
-
-def simulate_auto(scenario: Scenario) -> SimulationResult:
-    """The fast path when it is compiled, else the reference simulator (compiling meanwhile).
-
-    Policy for interactive use (``shiptrack run``): a run never waits for the
-    compiler.  When the compiled integrator is cached (:func:`is_compiled`)
-    and covers the scenario (:func:`unsupported`), this is
-    :func:`simulate_fast`.  Otherwise it is :func:`shiptrack.simulate`, and,
-    unless ``SHIPTRACK_NO_BACKGROUND_COMPILE`` is set, a detached process
-    compiles the cache for the next run (:func:`compile_in_background`).
-    ``result.stats["method"]`` says which ran; the two agree to about 1e-6 m
-    at the default tolerances.
-    """
-    from shiptrack.simulate import simulate_reference as simulate
-
-    if unsupported(scenario) is not None:
-        return simulate(scenario)
-    if is_compiled():
-        return simulate_fast(scenario)
-    if not os.environ.get("SHIPTRACK_NO_BACKGROUND_COMPILE"):
-        compile_in_background()
-    return simulate(scenario)

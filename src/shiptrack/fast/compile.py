@@ -1,0 +1,31 @@
+"""Compile the fast path's kernels into numba's on-disk cache.
+
+``python -m shiptrack.fast.compile`` (or ``shiptrack compile``) does it in the
+foreground, about 12 s once per install; ``shiptrack run`` starts it detached
+when the cache is empty (:func:`shiptrack.fast.api.compile_in_background`).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+__all__ = ["main"]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Compile (or load) the kernels; print the seconds taken unless ``--quiet``."""
+    parser = argparse.ArgumentParser(prog="python -m shiptrack.fast.compile")
+    parser.add_argument("--quiet", action="store_true", help="print nothing")
+    args = parser.parse_args(argv)
+    from shiptrack.fast.api import is_compiled, warm_up
+
+    was_cached = is_compiled()
+    seconds = warm_up()
+    if not args.quiet:
+        state = "loaded from the cache" if was_cached else "compiled into the cache"
+        print(f"shiptrack fast path {state} in {seconds:.2f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

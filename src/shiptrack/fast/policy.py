@@ -1,0 +1,179 @@
+"""When the compiled path runs: coverage, the compile marker, and ``engine = "auto"``.
+
+Pure Python: importing this module does not import numba, so a run that is
+going to use the reference simulator (cold cache, or a scenario the compiled
+path does not cover) never pays numba's import and cache-loading time (about
+0.3-0.5 s).
+
+The marker is a small file written after the kernels are compiled into
+numba's cache (:func:`mark_compiled`).  Its name hashes everything that
+invalidates numba's cache (the kernels' source stamp, numba's install, the
+Python version, ``NUMBA_CACHE_DIR``), so a stale marker is never trusted; when
+it exists, :func:`compiled` still asks numba's own cache
+(:func:`shiptrack.fast.api.is_compiled`) before saying yes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from shiptrack.result import SimulationResult
+    from shiptrack.scenario import Scenario
+
+__all__ = [
+    "unsupported", "compiled", "mark_compiled", "marker_path", "compile_in_background",
+    "simulate_auto",
+]
+
+
+def unsupported(scenario: Scenario) -> str | None:
+    """Why the fast path cannot run ``scenario``, or None when it can.
+
+    The fast path covers the continuous closed loop of :func:`shiptrack.simulate`
+    with a :class:`~shiptrack.reference.Sinusoid` or
+    :class:`~shiptrack.reference.Line` reference and any piecewise-constant
+    disturbance; not the sampled-data loop (``scenario.sampled``), and not the
+    reference engine's own options (a ``solve_ivp`` method other than the
+    default BDF, the literal ``xi`` filter form).
+    """
+    from shiptrack.reference import Line, Sinusoid
+
+    if getattr(scenario, "sampled", None) is not None:
+        return "the sampled-data loop (scenario.sampled) is not compiled; use shiptrack.simulate"
+    if type(scenario.reference) not in (Sinusoid, Line):
+        # Exact types: the compiled path re-implements these two references, so a
+        # subclass with its own evaluate() must run on the reference engine.
+        return (
+            "the fast path supports Sinusoid and Line references, got "
+            f"{type(scenario.reference).__name__}"
+        )
+    opts = scenario.options
+    if opts.method != "BDF":
+        return (
+            f"options.method = {opts.method!r} selects a solve_ivp method of the reference "
+            'engine; the fast path has its own Radau IIA integrator (leave method = "BDF")'
+        )
+    if opts.filter_form == "xi":
+        return (
+            'options.filter_form = "xi" (the literal filter 25) is on the reference engine '
+            'only; the fast path integrates the theta form ("auto" or "theta")'
+        )
+    return None
+
+
+def _stamp(path: str | None) -> str:
+    if path is None:
+        return "-"
+    st = os.stat(path)
+    return f"{path}:{st.st_mtime_ns}:{st.st_size}"
+
+
+def marker_path() -> Path | None:
+    """Where the compile marker lives, or None when there is no writable place.
+
+    Beside numba's own cache: inside ``NUMBA_CACHE_DIR`` when it is set, else
+    in ``shiptrack/fast/__pycache__`` (numba's in-tree cache), else in the
+    user cache directory (``$XDG_CACHE_HOME/shiptrack`` or ``~/.cache/shiptrack``).
+    """
+    kernels = importlib.util.find_spec("shiptrack.fast.kernels")
+    numba = importlib.util.find_spec("numba")
+    if kernels is None or numba is None or kernels.origin is None:
+        return None
+    cache_dir = os.environ.get("NUMBA_CACHE_DIR", "")
+    key = "|".join((_stamp(kernels.origin), _stamp(numba.origin), sys.version, cache_dir))
+    name = f"shiptrack-compiled-{hashlib.sha256(key.encode()).hexdigest()[:20]}"
+    if cache_dir:
+        candidates = [Path(cache_dir)]
+    else:
+        xdg = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+        candidates = [Path(kernels.origin).parent / "__pycache__", Path(xdg) / "shiptrack"]
+    for directory in candidates:
+        probe = directory if directory.exists() else directory.parent
+        if os.access(probe, os.W_OK):
+            return directory / name
+    return None
+
+
+def mark_compiled() -> None:
+    """Record that the kernels are in numba's cache (after a compile or a cache load)."""
+    path = marker_path()
+    if path is None:
+        return
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.touch()
+    except OSError:
+        pass  # no marker: compiled() then asks numba's cache every time
+
+
+def compiled() -> bool:
+    """True when the compiled integrator is in numba's on-disk cache.
+
+    Without a marker (:func:`marker_path`) this answers False without
+    importing numba; with one it confirms with
+    :func:`shiptrack.fast.api.is_compiled`.  Where no marker can be written it
+    always asks numba.
+    """
+    if importlib.util.find_spec("numba") is None:
+        return False
+    path = marker_path()
+    if path is not None and not path.exists():
+        return False
+    from shiptrack.fast import api
+
+    return api.is_compiled()
+
+
+def compile_in_background() -> subprocess.Popen:
+    """Compile the kernels into numba's cache in a detached child process.
+
+    The child runs ``python -m shiptrack.fast.compile --quiet``
+    (:func:`shiptrack.fast.api.warm_up`, then :func:`mark_compiled`) and
+    exits; the caller does not wait for it.
+    """
+    return subprocess.Popen(
+        [sys.executable, "-m", "shiptrack.fast.compile", "--quiet"],
+        stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+
+
+def simulate_auto(scenario: Scenario, *, compile_missing: bool = False) -> SimulationResult:
+    """``simulation.engine = "auto"``: the fast path when it is compiled and covers ``scenario``.
+
+    Never waits for the compiler.  When the compiled integrator is in numba's
+    cache (:func:`compiled`) and covers the scenario (:func:`unsupported`),
+    this is :func:`shiptrack.fast.simulate_fast`; otherwise it is
+    :func:`shiptrack.simulate.simulate_reference`.  ``result.stats["method"]``
+    says which ran; the two agree to about 1e-6 m at the default tolerances.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario to simulate.
+    compile_missing : bool, default False
+        When the cache is empty and the scenario is covered, also start a
+        detached process that compiles it for the next run
+        (:func:`compile_in_background`), unless the environment variable
+        ``SHIPTRACK_NO_BACKGROUND_COMPILE`` is set.  ``shiptrack run`` sets
+        this; a library call never starts a process unless asked to.
+    """
+    from shiptrack.simulate import simulate_reference
+
+    if unsupported(scenario) is not None:
+        return simulate_reference(scenario)
+    if compiled():
+        from shiptrack.fast.api import simulate_fast
+
+        return simulate_fast(scenario)
+    if (compile_missing and importlib.util.find_spec("numba") is not None
+            and not os.environ.get("SHIPTRACK_NO_BACKGROUND_COMPILE")):
+        compile_in_background()
+    return simulate_reference(scenario)
