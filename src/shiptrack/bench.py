@@ -470,20 +470,7 @@ def _batch(cfg: BenchConfig, exe: Path | None, workdir: Path, log) -> dict[str, 
 _FLOOR = (
     "import numpy, scipy.integrate, matplotlib; matplotlib.use('Agg'); import matplotlib.pyplot"
 )
-_AUTO_SCRIPT = (
-    "import sys; from pathlib import Path; "
-    "from shiptrack.scenario import load_scenario; from shiptrack.fast import simulate_auto; "
-    "from shiptrack.output import write_run; "
-    "r = simulate_auto(load_scenario('paper-fig1')); write_run(r, Path(sys.argv[1])); "
-    "print(r.stats['method'])"
-)
-_WARM = "from shiptrack.fast.api import warm_up; warm_up()"
-_FAST_SCRIPT = (
-    "import sys; from pathlib import Path; "
-    "from shiptrack.scenario import load_scenario; from shiptrack.fast import simulate_fast; "
-    "from shiptrack.output import write_run; "
-    "r = simulate_fast(load_scenario('paper-fig1')); write_run(r, Path(sys.argv[1]))"
-)
+_COMPILE = [sys.executable, "-m", "shiptrack.fast.compile", "--quiet"]
 
 
 def _wall(cmd: list[str], env: dict[str, str]) -> tuple[float, int]:
@@ -492,41 +479,77 @@ def _wall(cmd: list[str], env: dict[str, str]) -> tuple[float, int]:
     return time.perf_counter() - start, proc.returncode
 
 
-def _end_to_end(cfg: BenchConfig, workdir: Path) -> dict[str, Any]:
-    """Wall time of fresh interpreters: the import floor, the CLI, and a fast-path script.
+def _wait_for_background_compilers(timeout: float = 300.0) -> None:
+    """Wait until no ``shiptrack.fast.compile`` process runs (Linux ``/proc``; else no-op).
 
-    Cold runs use an empty ``NUMBA_CACHE_DIR`` (as right after install: every
-    kernel compiles, or, for ``auto_script``, the reference simulator runs while
-    a detached process compiles); warm runs reuse the filled cache.  Without ``cfg.e2e_cold`` (quick
-    mode) only warm runs are timed, with numba's default cache.
+    A cold ``shiptrack run`` leaves one compiling in the background; warm
+    timings must not share the CPU with it.
+    """
+    proc = Path("/proc")
+    if not proc.is_dir():
+        return
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        busy = False
+        for entry in proc.iterdir():
+            if not entry.name.isdigit():
+                continue
+            try:
+                cmdline = (entry / "cmdline").read_bytes()
+            except OSError:
+                continue
+            if b"shiptrack.fast.compile" in cmdline:
+                busy = True
+                break
+        if not busy:
+            return
+        time.sleep(0.2)
+
+
+def _end_to_end(cfg: BenchConfig, workdir: Path) -> dict[str, Any]:
+    """Wall time of fresh interpreters: the import floor and ``shiptrack run paper-fig1``.
+
+    ``cli`` is the command as users type it (default engine ``auto``); the
+    targets apply to it.  ``cli_fast`` and ``cli_reference`` pin the engine,
+    for comparison.  Cold runs use an empty ``NUMBA_CACHE_DIR``, as right
+    after install: ``cli`` then runs the reference simulator while a detached
+    process compiles the kernels (the run does not wait for it), and
+    ``cli_fast`` compiles in the foreground before it simulates.  Warm runs
+    follow once the cache is complete and no compiler is running.  Without
+    ``cfg.e2e_cold`` (quick mode) only warm runs are timed, with numba's
+    default cache.
     """
     py = sys.executable
     base_env = dict(os.environ, MPLBACKEND="Agg")
+    base_env.pop("SHIPTRACK_NO_BACKGROUND_COMPILE", None)
     out: dict[str, Any] = {"python": py, "cold_cache": "empty NUMBA_CACHE_DIR"}
-    out["import_floor_s"] = min(_wall([py, "-c", _FLOOR], base_env)[0]
-                                for _ in range(max(2, cfg.e2e_repeats)))
+    floors = [_wall([py, "-c", _FLOOR], base_env)[0] for _ in range(max(3, cfg.e2e_repeats))]
+    out["import_floor_s"] = min(floors)
+    out["import_floor_all_s"] = floors
     floor = out["import_floor_s"]
+    run = [py, "-m", "shiptrack.cli", "run", "paper-fig1"]
     commands = {
-        "cli": [py, "-m", "shiptrack.cli", "run", "paper-fig1", "--out", str(workdir / "e2e")],
-        "fast_script": [py, "-c", _FAST_SCRIPT, str(workdir / "e2e-fast")],
-        "auto_script": [py, "-c", _AUTO_SCRIPT, str(workdir / "e2e-auto")],
+        "cli": [*run, "--out", str(workdir / "e2e")],
+        "cli_fast": [*run, "--set", 'simulation.engine="fast"', "--out", str(workdir / "e2e-f")],
+        "cli_reference": [*run, "--set", 'simulation.engine="reference"',
+                          "--out", str(workdir / "e2e-r")],
     }
     for name, cmd in commands.items():
         cold, codes = None, []
-        if cfg.e2e_cold:
-            cache = workdir / f"numba-cache-{name}"
-            env = dict(base_env, NUMBA_CACHE_DIR=str(cache))
-            cold, rc = _wall(cmd, env)  # compiles into the empty cache
+        env = dict(base_env)
+        if cfg.e2e_cold and name != "cli_reference":
+            env["NUMBA_CACHE_DIR"] = str(workdir / f"numba-cache-{name}")
+            cold, rc = _wall(cmd, env)  # an empty cache, as after install
             codes.append(rc)
-            subprocess.run([py, "-c", _WARM], env=env, capture_output=True)  # cache complete
-        else:
-            env = base_env
+            subprocess.run(_COMPILE, env=env, capture_output=True)  # cache complete
+            _wait_for_background_compilers()
         warm = [_wall(cmd, env) for _ in range(cfg.e2e_repeats)]
         codes += [c for _, c in warm]
         best = min(w for w, _ in warm)
         out[name] = {
-            "command": " ".join(Path(c).name if i == 0 else c for i, c in enumerate(cmd[:6])),
-            "cold_s": cold, "warm_s": best, "exit_codes": codes,
+            "command": "shiptrack " + " ".join(cmd[3:-2]),
+            "cold_s": cold, "warm_s": best, "warm_all_s": [w for w, _ in warm],
+            "exit_codes": codes,
             "cold_over_floor": None if cold is None else cold / floor,
             "warm_over_floor": best / floor,
         }
@@ -578,10 +601,12 @@ def _targets(res: dict) -> dict[str, Any]:
         t["controller step compiled <= 2x C"] = lat["controller_compiled_over_c"] <= 2.0
     e2e = res.get("end_to_end")
     if e2e:
-        for name in ("cli", "fast_script", "auto_script"):
-            t[f"end-to-end {name} warm <= 2x floor"] = e2e[name]["warm_over_floor"] <= 2.0
-            if e2e[name]["cold_over_floor"] is not None:
-                t[f"end-to-end {name} cold <= 5x floor"] = e2e[name]["cold_over_floor"] <= 5.0
+        cli = e2e["cli"]
+        t["end-to-end shiptrack run paper-fig1 warm <= 2x floor"] = cli["warm_over_floor"] <= 2.0
+        if cli["cold_over_floor"] is not None:
+            t["end-to-end shiptrack run paper-fig1 cold <= 5x floor"] = (
+                cli["cold_over_floor"] <= 5.0
+            )
     return t
 
 
@@ -660,7 +685,7 @@ def run_bench(quick: bool = False, out: str | None = None, *,
             e = res["end_to_end"]
             log(f"end to end: floor {e['import_floor_s']:.2f} s; " + "; ".join(
                 f"{k} cold {_s(e[k]['cold_s'])} warm {_s(e[k]['warm_s'])}"
-                for k in ("cli", "fast_script", "auto_script")))
+                for k in ("cli", "cli_fast", "cli_reference")))
     res["targets"] = _targets(res)
     res["table"] = format_table(res)
     log("")
