@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from shiptrack.report import summarize
 from shiptrack.result import SimulationResult
+
+if TYPE_CHECKING:
+    from shiptrack.figure_worker import FigureWorker
 
 __all__ = ["write_timeseries", "write_summary", "write_figures", "write_run"]
 
@@ -41,14 +44,22 @@ def write_figures(result: SimulationResult, out_dir: Path) -> list[Path]:
 
 def write_run(
     result: SimulationResult, out_dir: Path, *, figures: bool = True,
-    extra: dict[str, Any] | None = None,
+    extra: dict[str, Any] | None = None, worker: FigureWorker | None = None,
 ) -> dict[str, Any]:
-    """Write everything for one run into ``out_dir`` (created); return the summary."""
+    """Write everything for one run into ``out_dir`` (created); return the summary.
+
+    With a :class:`~shiptrack.figure_worker.FigureWorker` (``shiptrack run``
+    starts one), the figures are drawn by the helper process while this one
+    writes the CSV and the summary.
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
+    if figures and worker is not None:
+        worker.submit(result, out_dir)
     write_timeseries(result, out_dir / "timeseries.csv")
     summary = summarize(result)
     summary.update(extra or {})
     if figures:
-        summary["figures"] = [p.name for p in write_figures(result, out_dir)]
+        paths = worker.collect() if worker is not None else write_figures(result, out_dir)
+        summary["figures"] = [p.name for p in paths]
     write_summary(summary, out_dir / "summary.json")
     return summary
