@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 
 import numpy as np
 import pytest
@@ -420,16 +421,35 @@ def test_simulate_auto_uses_the_fast_path_once_compiled(monkeypatch):
     assert fast.simulate_auto(sc).stats["method"] == "radau5-compiled"
     monkeypatch.setattr(policy, "compiled", lambda: False)
     started = []
-    monkeypatch.setattr(policy, "compile_in_background", lambda: started.append(1))
+    monkeypatch.setattr(policy, "compile_in_background", lambda: started.append(1) or 1)
     monkeypatch.delenv("SHIPTRACK_NO_BACKGROUND_COMPILE", raising=False)
-    ref = fast.simulate_auto(sc)  # a library call never starts a compiler by itself
+    ref = fast.simulate_auto(sc)  # a library call never starts a compiler
     assert ref.stats["method"] == sc.options.method and started == []
     assert_runs_agree(simulate_fast(sc), ref)
-    fast.simulate_auto(sc, compile_missing=True)
-    assert started == [1]
+    assert policy.compile_if_missing(sc) and started == [1]
     monkeypatch.setenv("SHIPTRACK_NO_BACKGROUND_COMPILE", "1")
-    fast.simulate_auto(sc, compile_missing=True)
-    assert started == [1]
+    assert not policy.compile_if_missing(sc) and started == [1]
+
+
+def test_one_background_compiler_at_a_time(monkeypatch, tmp_path):
+    """A second cold run while the first one's compiler still runs starts no other."""
+    from shiptrack.fast import policy
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    launched = []
+
+    class FakePopen:
+        def __init__(self, cmd, **kwargs):
+            launched.append(cmd)
+            self.pid = os.getpid()  # alive for as long as this test runs
+
+    monkeypatch.setattr(policy.subprocess, "Popen", FakePopen)
+    assert policy.compile_in_background() is not None
+    assert policy.compiling()
+    assert policy.compile_in_background() is None
+    assert len(launched) == 1 and launched[0][1:3] == ["-m", "shiptrack.fast.compile"]
+    policy._lock_path().write_text("999999999\n")  # a compiler that has exited
+    assert not policy.compiling()
 
 
 @pytest.mark.parametrize(
@@ -492,18 +512,19 @@ def test_cli_engine_fast_matches_reference(tmp_path, capsys):
 
 
 def test_cli_auto_engine_compiles_in_the_background_when_cold(tmp_path, capsys, monkeypatch):
-    """The default engine runs the reference on a cold cache and starts the compiler once."""
+    """The default engine runs the reference on a cold cache, then starts the compiler."""
     from shiptrack.cli import main
     from shiptrack.fast import policy
 
     started = []
     monkeypatch.setattr(policy, "compiled", lambda: False)
-    monkeypatch.setattr(policy, "compile_in_background", lambda: started.append(1))
+    monkeypatch.setattr(policy, "compile_in_background", lambda: started.append(1) or 1)
     monkeypatch.delenv("SHIPTRACK_NO_BACKGROUND_COMPILE", raising=False)
     args = ["run", "paper-fig1", "--no-figures", "--set", "simulation.t_final=0.5"]
     assert main([*args, "--out", str(tmp_path / "cold")]) == 0
     assert started == [1]
-    assert "compiling in the background" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "not compiled yet" in out and "compiling the fast path in the background" in out
     summary = json.loads((tmp_path / "cold" / "summary.json").read_text())
     assert summary["solver"]["method"] == "BDF"
     monkeypatch.setattr(policy, "compiled", lambda: True)
@@ -511,3 +532,7 @@ def test_cli_auto_engine_compiles_in_the_background_when_cold(tmp_path, capsys, 
     assert started == [1]
     summary = json.loads((tmp_path / "warm" / "summary.json").read_text())
     assert summary["solver"]["method"] == "radau5-compiled"
+    ref_only = [*args, "--set", 'simulation.method="LSODA"', "--out", str(tmp_path / "lsoda")]
+    monkeypatch.setattr(policy, "compiled", lambda: False)
+    assert main(ref_only) == 0 and started == [1]  # not covered: nothing to compile for
+    assert "does not cover this scenario" in capsys.readouterr().out

@@ -72,14 +72,12 @@ def _engine_line(scenario, result) -> str:
         elif not available():
             line += "; numba is not installed, so the fast path is off"
         else:
-            line += ("; the fast path was not compiled yet, it is compiling in the "
-                     "background for the next run")
+            line += "; the fast path is not compiled yet"
     return line
 
 
 def _run(args: argparse.Namespace) -> int:
     from shiptrack.scenario import load_scenario
-    from shiptrack.simulate import simulate
 
     start = time.perf_counter()
     scenario = load_scenario(args.scenario, args.overrides)
@@ -88,15 +86,24 @@ def _run(args: argparse.Namespace) -> int:
         from shiptrack.schema import ScenarioError
 
         raise ScenarioError("--out", f"{out} exists and is not a directory")
-    if scenario.sampled is None and scenario.options.engine == "auto":
-        from shiptrack.fast import simulate_auto
+    from shiptrack.figure_worker import FigureWorker
 
-        result = simulate_auto(scenario, compile_missing=True)
-    else:
-        result = simulate(scenario)
+    # The helper imports matplotlib on another core while this process simulates.
+    worker = None if args.no_figures else FigureWorker.start()
+    try:
+        return _run_with(args, start, scenario, out, worker)
+    finally:
+        if worker is not None:
+            worker.close()
+
+
+def _run_with(args: argparse.Namespace, start: float, scenario, out: Path, worker) -> int:
+    from shiptrack.simulate import simulate
+
+    result = simulate(scenario)
     from shiptrack.output import write_run
 
-    summary = write_run(result, out, figures=not args.no_figures)
+    summary = write_run(result, out, figures=not args.no_figures, worker=worker)
     total = time.perf_counter() - start
     e = summary["final_error"]
     settle = summary["settling_time_s"]
@@ -115,6 +122,13 @@ def _run(args: argparse.Namespace) -> int:
     print(f"  engine: {_engine_line(scenario, result)}")
     print(f"  wrote {out}/ (timeseries.csv, summary.json"
           f"{', figures' if not args.no_figures else ''}) in {total:.2f} s")
+    if scenario.sampled is None and scenario.options.engine == "auto":
+        from shiptrack.fast.policy import compile_if_missing
+
+        # After the outputs, so that this run does not share the CPU with the compiler.
+        if compile_if_missing(scenario):
+            print("  compiling the fast path in the background (about 12 s, once); "
+                  "later runs use it")
     return EXIT_OK if result.success else EXIT_RUN_FAILED
 
 

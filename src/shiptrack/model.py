@@ -97,6 +97,8 @@ def coriolis(M: ArrayLike, nu: ArrayLike) -> Array:
     """
     p = matvec(np.asarray(M)[:2], nu)
     p1, p2 = p[..., 0], p[..., 1]
+    if p.ndim == 1:
+        return np.array([[0, 0, -p2], [0, 0, p1], [p2, -p1, 0]], dtype=np.result_type(p, float))
     z = np.zeros_like(p1)
     return np.stack((z, z, -p2, z, z, p1, p2, -p1, z), axis=-1).reshape(p1.shape + (3, 3))
 
@@ -178,4 +180,6 @@ def body_acceleration(
     ``tau`` is the total body-frame force (control plus environment), N, N, N m.
     """
     rhs = np.asarray(tau) - matvec(coriolis(M, nu), nu) - matvec(D, nu)
+    if rhs.ndim == 1:
+        return np.linalg.solve(np.asarray(M), rhs)
     return np.linalg.solve(np.asarray(M), rhs[..., None])[..., 0]

@@ -8,6 +8,7 @@ when the cache is empty (:func:`shiptrack.fast.api.compile_in_background`).
 from __future__ import annotations
 
 import argparse
+import os
 
 __all__ = ["main"]
 
@@ -17,10 +18,20 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m shiptrack.fast.compile")
     parser.add_argument("--quiet", action="store_true", help="print nothing")
     args = parser.parse_args(argv)
+    from shiptrack.fast import policy
     from shiptrack.fast.api import is_compiled, warm_up
 
     was_cached = is_compiled()
-    seconds = warm_up()
+    try:
+        seconds = warm_up()
+    finally:
+        lock = policy._lock_path()
+        if lock is not None and lock.exists():
+            try:
+                if int(lock.read_text().strip() or 0) == os.getpid():
+                    lock.unlink()
+            except (OSError, ValueError):
+                pass
     if not args.quiet:
         state = "loaded from the cache" if was_cached else "compiled into the cache"
         print(f"shiptrack fast path {state} in {seconds:.2f} s")

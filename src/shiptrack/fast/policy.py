@@ -20,6 +20,7 @@ import importlib.util
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -28,8 +29,8 @@ if TYPE_CHECKING:
     from shiptrack.scenario import Scenario
 
 __all__ = [
-    "unsupported", "compiled", "mark_compiled", "marker_path", "compile_in_background",
-    "simulate_auto",
+    "unsupported", "compiled", "mark_compiled", "marker_path", "compiling",
+    "compile_in_background", "compile_if_missing", "simulate_auto",
 ]
 
 
@@ -131,49 +132,94 @@ def compiled() -> bool:
     return api.is_compiled()
 
 
-def compile_in_background() -> subprocess.Popen:
+#: A compile lock older than this is stale (a compile takes about 12 s).
+_LOCK_MAX_AGE_S = 600.0
+
+
+def _lock_path() -> Path | None:
+    marker = marker_path()
+    return None if marker is None else marker.with_name(marker.name + ".compiling")
+
+
+def compiling() -> bool:
+    """True while a compiler started by :func:`compile_in_background` is still running."""
+    lock = _lock_path()
+    if lock is None:
+        return False
+    try:
+        pid = int(lock.read_text().strip() or 0)
+        age = time.time() - lock.stat().st_mtime
+    except (OSError, ValueError):
+        return False
+    if pid <= 0 or age > _LOCK_MAX_AGE_S:  # a crashed compiler's pid may be reused
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    except OSError:
+        return False
+    return True
+
+
+def compile_in_background() -> subprocess.Popen | None:
     """Compile the kernels into numba's cache in a detached child process.
 
     The child runs ``python -m shiptrack.fast.compile --quiet``
     (:func:`shiptrack.fast.api.warm_up`, then :func:`mark_compiled`) and
-    exits; the caller does not wait for it.
+    exits; the caller does not wait for it.  Returns None, starting nothing,
+    while an earlier one is still compiling (its pid is kept beside the marker).
     """
-    return subprocess.Popen(
+    if compiling():
+        return None
+    proc = subprocess.Popen(
         [sys.executable, "-m", "shiptrack.fast.compile", "--quiet"],
         stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
         start_new_session=True,
     )
+    lock = _lock_path()
+    if lock is not None:
+        try:
+            lock.parent.mkdir(parents=True, exist_ok=True)
+            lock.write_text(f"{proc.pid}\n")
+        except OSError:
+            pass
+    return proc
 
 
-def simulate_auto(scenario: Scenario, *, compile_missing: bool = False) -> SimulationResult:
+def compile_if_missing(scenario: Scenario) -> bool:
+    """Start :func:`compile_in_background` when ``scenario`` could use a cold fast path.
+
+    ``shiptrack run`` calls this after it has written its outputs, so the
+    first run after install does not share the CPU with the compiler.  Does
+    nothing (returns False) when numba is missing, the scenario is not covered
+    (:func:`unsupported`), the kernels are already compiled, a compiler is
+    already running, or ``SHIPTRACK_NO_BACKGROUND_COMPILE`` is set.
+    """
+    if (os.environ.get("SHIPTRACK_NO_BACKGROUND_COMPILE")
+            or importlib.util.find_spec("numba") is None
+            or unsupported(scenario) is not None or compiled()):
+        return False
+    return compile_in_background() is not None
+
+
+def simulate_auto(scenario: Scenario) -> SimulationResult:
     """``simulation.engine = "auto"``: the fast path when it is compiled and covers ``scenario``.
 
-    Never waits for the compiler.  When the compiled integrator is in numba's
-    cache (:func:`compiled`) and covers the scenario (:func:`unsupported`),
-    this is :func:`shiptrack.fast.simulate_fast`; otherwise it is
-    :func:`shiptrack.simulate.simulate_reference`.  ``result.stats["method"]``
-    says which ran; the two agree to about 1e-6 m at the default tolerances.
-
-    Parameters
-    ----------
-    scenario : Scenario
-        The scenario to simulate.
-    compile_missing : bool, default False
-        When the cache is empty and the scenario is covered, also start a
-        detached process that compiles it for the next run
-        (:func:`compile_in_background`), unless the environment variable
-        ``SHIPTRACK_NO_BACKGROUND_COMPILE`` is set.  ``shiptrack run`` sets
-        this; a library call never starts a process unless asked to.
+    Never waits for the compiler and never starts one (``shiptrack run`` does,
+    with :func:`compile_if_missing`, after a run that needed it).  When the
+    compiled integrator is in numba's cache (:func:`compiled`) and covers the
+    scenario (:func:`unsupported`), this is :func:`shiptrack.fast.simulate_fast`;
+    otherwise it is :func:`shiptrack.simulate.simulate_reference`.
+    ``result.stats["method"]`` says which ran; the two agree to about 1e-6 m
+    at the default tolerances.
     """
     from shiptrack.simulate import simulate_reference
 
-    if unsupported(scenario) is not None:
-        return simulate_reference(scenario)
-    if compiled():
+    if unsupported(scenario) is None and compiled():
         from shiptrack.fast.api import simulate_fast
 
         return simulate_fast(scenario)
-    if (compile_missing and importlib.util.find_spec("numba") is not None
-            and not os.environ.get("SHIPTRACK_NO_BACKGROUND_COMPILE")):
-        compile_in_background()
     return simulate_reference(scenario)
