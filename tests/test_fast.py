@@ -536,3 +536,40 @@ def test_cli_auto_engine_compiles_in_the_background_when_cold(tmp_path, capsys, 
     monkeypatch.setattr(policy, "compiled", lambda: False)
     assert main(ref_only) == 0 and started == [1]  # not covered: nothing to compile for
     assert "does not cover this scenario" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("overrides", "key"),
+    [
+        (['simulation.engine="fast"', 'simulation.method="LSODA"'], "simulation.method"),
+        (['simulation.engine="fast"', 'simulation.filter_form="xi"',
+          "controller.k2=-10.0"], "simulation.filter_form"),
+        (['simulation.engine="fast"', 'simulation.loop="sampled"'], "simulation.engine"),
+    ],
+)
+def test_engine_fast_refuses_what_it_does_not_implement(overrides, key, capsys):
+    """No silent fallback: a reference-only option on the fast engine is bad input."""
+    from shiptrack.cli import main
+
+    args = ["run", "paper-fig1", "--no-figures"]
+    for o in overrides:
+        args += ["--set", o]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert key in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_sampled_loop_runs_on_the_default_engine():
+    from shiptrack import load_scenario, simulate
+
+    sc = load_scenario("realistic-cybership2", {"simulation.t_final": 0.5})
+    assert sc.options.engine == "auto" and sc.sampled is not None
+    assert simulate(sc).success
+
+
+def test_compile_command_reports_the_cache(capsys):
+    from shiptrack.cli import main
+
+    assert main(["compile"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("shiptrack fast path ") and " in " in out and out.endswith(" s\n")
