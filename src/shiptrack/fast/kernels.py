@@ -145,31 +145,16 @@ N_WORK = (24, 7)
 _TWO_PI = 2.0 * math.pi
 
 
-@njit(cache=True)
-def rhs(t: float, y: np.ndarray, p: np.ndarray, tau_w: np.ndarray, dy: np.ndarray) -> None:
-    """Closed-loop derivative ``y' = F(t, y)`` into ``dy``: eqs (1), (16), (12).
+@njit(cache=True, inline="always")
+def _control_law(t, eta0, eta1, psi, th0, th1, th2, p):
+    """Control law (16) in the body frame, and what :func:`rhs` reuses from it.
 
-    Parameters
-    ----------
-    t : float
-        Time, s.
-    y : ndarray (9,)
-        ``[eta, nu, theta]``.
-    p : ndarray (N_PARAMS,)
-        Packed parameters (module docstring).
-    tau_w : ndarray (3,)
-        Body-frame disturbance of the current segment, N, N, N m.
-    dy : ndarray (9,)
-        Output.
+    Inlined (numba ``inline="always"``) into :func:`rhs` and
+    :func:`controller_step`, so both evaluate the same arithmetic with no call.
+    Returns ``(tau0, tau1, tau2, A0, A1, A2, Cf0, Cf1, Cf2, vd0, vd1, vd2, c, s)``:
+    the command, ``Atan e``, ``C_f``, ``eta_d'`` and ``cos psi``, ``sin psi``.
     """
     k2 = p[P_K2]
-    psi = y[2]
-    u = y[3]
-    v = y[4]
-    r = y[5]
-    th0 = y[6]
-    th1 = y[7]
-    th2 = y[8]
     # reference eta_d, eta_d', eta_d''
     arg0 = p[P_OMEGA] * t + p[P_PHASE]
     arg1 = p[P_OMEGA + 1] * t + p[P_PHASE + 1]
@@ -184,8 +169,8 @@ def rhs(t: float, y: np.ndarray, p: np.ndarray, tau_w: np.ndarray, dy: np.ndarra
     ad1 = -p[P_AMP + 1] * p[P_OMEGA + 1] * p[P_OMEGA + 1] * s1
     ad2 = -p[P_AMP + 2] * p[P_OMEGA + 2] * p[P_OMEGA + 2] * s2
     # tracking error, heading wrapped
-    e0 = y[0] - (p[P_C0] + p[P_C1] * t + p[P_AMP] * s0)
-    e1 = y[1] - (p[P_C0 + 1] + p[P_C1 + 1] * t + p[P_AMP + 1] * s1)
+    e0 = eta0 - (p[P_C0] + p[P_C1] * t + p[P_AMP] * s0)
+    e1 = eta1 - (p[P_C0 + 1] + p[P_C1 + 1] * t + p[P_AMP + 1] * s1)
     e2 = psi - (p[P_C0 + 2] + p[P_C1 + 2] * t + p[P_AMP + 2] * s2)
     e2 = e2 - _TWO_PI * math.floor((e2 + math.pi) / _TWO_PI)
     # Atan e, C_e, C_f = cos^2 theta (eqs 11, 15)
@@ -214,8 +199,6 @@ def rhs(t: float, y: np.ndarray, p: np.ndarray, tau_w: np.ndarray, dy: np.ndarra
     # body frame
     c = math.cos(psi)
     s = math.sin(psi)
-    xd = c * u - s * v
-    yd = s * u + c * v
     G0 = c * g0 + s * g1
     G1 = -s * g0 + c * g1
     be0 = c * a0 + s * a1
@@ -234,6 +217,38 @@ def rhs(t: float, y: np.ndarray, p: np.ndarray, tau_w: np.ndarray, dy: np.ndarra
     tau2 = (-g2 - (p[P_MC + 6] * B0 + p[P_MC + 7] * B1 + p[P_MC + 8] * B2)
             + q1 * be0 - q0 * be1
             + (p[P_DC + 6] * be0 + p[P_DC + 7] * be1 + p[P_DC + 8] * be2))
+    return tau0, tau1, tau2, A0, A1, A2, Cf0, Cf1, Cf2, vd0, vd1, vd2, c, s
+
+
+@njit(cache=True)
+def rhs(t: float, y: np.ndarray, p: np.ndarray, tau_w: np.ndarray, dy: np.ndarray) -> None:
+    """Closed-loop derivative ``y' = F(t, y)`` into ``dy``: eqs (1), (16), (12).
+
+    Parameters
+    ----------
+    t : float
+        Time, s.
+    y : ndarray (9,)
+        ``[eta, nu, theta]``.
+    p : ndarray (N_PARAMS,)
+        Packed parameters (module docstring).
+    tau_w : ndarray (3,)
+        Body-frame disturbance of the current segment, N, N, N m.
+    dy : ndarray (9,)
+        Output.
+    """
+    k2 = p[P_K2]
+    u = y[3]
+    v = y[4]
+    r = y[5]
+    th0 = y[6]
+    th1 = y[7]
+    th2 = y[8]
+    tau0, tau1, tau2, A0, A1, A2, Cf0, Cf1, Cf2, vd0, vd1, vd2, c, s = _control_law(
+        t, y[0], y[1], y[2], th0, th1, th2, p
+    )
+    xd = c * u - s * v
+    yd = s * u + c * v
     # plant (1): M nu' = tau + tau_w - C(nu) nu - D nu
     m0 = p[P_M] * u + p[P_M + 1] * v + p[P_M + 2] * r
     m1 = p[P_M + 3] * u + p[P_M + 4] * v + p[P_M + 5] * r
@@ -451,69 +466,13 @@ def controller_step(
 
     Uses only the measured pose ``eta``, the filter variable ``theta = Atan f``
     and the reference at ``t``: no velocity (the output-feedback property).
-    The same arithmetic as in :func:`rhs`.
+    The same arithmetic as in :func:`rhs` (both inline :func:`_control_law`).
     """
-    k2 = p[P_K2]
-    psi = eta[2]
-    th0 = theta[0]
-    th1 = theta[1]
-    th2 = theta[2]
-    arg0 = p[P_OMEGA] * t + p[P_PHASE]
-    arg1 = p[P_OMEGA + 1] * t + p[P_PHASE + 1]
-    arg2 = p[P_OMEGA + 2] * t + p[P_PHASE + 2]
-    s0 = math.sin(arg0)
-    s1 = math.sin(arg1)
-    s2 = math.sin(arg2)
-    vd0 = p[P_C1] + p[P_AMP] * p[P_OMEGA] * math.cos(arg0)
-    vd1 = p[P_C1 + 1] + p[P_AMP + 1] * p[P_OMEGA + 1] * math.cos(arg1)
-    vd2 = p[P_C1 + 2] + p[P_AMP + 2] * p[P_OMEGA + 2] * math.cos(arg2)
-    ad0 = -p[P_AMP] * p[P_OMEGA] * p[P_OMEGA] * s0
-    ad1 = -p[P_AMP + 1] * p[P_OMEGA + 1] * p[P_OMEGA + 1] * s1
-    ad2 = -p[P_AMP + 2] * p[P_OMEGA + 2] * p[P_OMEGA + 2] * s2
-    e0 = eta[0] - (p[P_C0] + p[P_C1] * t + p[P_AMP] * s0)
-    e1 = eta[1] - (p[P_C0 + 1] + p[P_C1 + 1] * t + p[P_AMP + 1] * s1)
-    e2 = psi - (p[P_C0 + 2] + p[P_C1 + 2] * t + p[P_AMP + 2] * s2)
-    e2 = e2 - _TWO_PI * math.floor((e2 + math.pi) / _TWO_PI)
-    A0 = math.atan(e0)
-    A1 = math.atan(e1)
-    A2 = math.atan(e2)
-    Ce0 = 1.0 / (1.0 + e0 * e0)
-    Ce1 = 1.0 / (1.0 + e1 * e1)
-    Ce2 = 1.0 / (1.0 + e2 * e2)
-    cf = math.cos(th0)
-    Cf0 = cf * cf
-    cf = math.cos(th1)
-    Cf1 = cf * cf
-    cf = math.cos(th2)
-    Cf2 = cf * cf
-    g0 = k2 * th0 / Cf0 + A0
-    g1 = k2 * th1 / Cf1 + A1
-    g2 = k2 * th2 / Cf2 + A2
-    a0 = -th0 - A0 + vd0
-    a1 = -th1 - A1 + vd1
-    a2 = -th2 - A2 + vd2
-    b0 = Ce0 * (-th0 - A0) + Cf0 * (-th0 + A0) - ad0
-    b1 = Ce1 * (-th1 - A1) + Cf1 * (-th1 + A1) - ad1
-    b2 = Ce2 * (-th2 - A2) + Cf2 * (-th2 + A2) - ad2
-    c = math.cos(psi)
-    s = math.sin(psi)
-    G0 = c * g0 + s * g1
-    G1 = -s * g0 + c * g1
-    be0 = c * a0 + s * a1
-    be1 = -s * a0 + c * a1
-    be2 = a2
-    B0 = c * b0 + s * b1 - be2 * be1
-    B1 = -s * b0 + c * b1 + be2 * be0
-    B2 = b2
-    q0 = p[P_MC] * be0 + p[P_MC + 1] * be1 + p[P_MC + 2] * be2
-    q1 = p[P_MC + 3] * be0 + p[P_MC + 4] * be1 + p[P_MC + 5] * be2
-    tau[0] = (-G0 - (p[P_MC] * B0 + p[P_MC + 1] * B1 + p[P_MC + 2] * B2) - q1 * be2
-              + (p[P_DC] * be0 + p[P_DC + 1] * be1 + p[P_DC + 2] * be2))
-    tau[1] = (-G1 - (p[P_MC + 3] * B0 + p[P_MC + 4] * B1 + p[P_MC + 5] * B2) + q0 * be2
-              + (p[P_DC + 3] * be0 + p[P_DC + 4] * be1 + p[P_DC + 5] * be2))
-    tau[2] = (-g2 - (p[P_MC + 6] * B0 + p[P_MC + 7] * B1 + p[P_MC + 8] * B2)
-              + q1 * be0 - q0 * be1
-              + (p[P_DC + 6] * be0 + p[P_DC + 7] * be1 + p[P_DC + 8] * be2))
+    tau0, tau1, tau2 = _control_law(t, eta[0], eta[1], eta[2], theta[0], theta[1], theta[2],
+                                    p)[:3]
+    tau[0] = tau0
+    tau[1] = tau1
+    tau[2] = tau2
 
 
 STATUS_OK = 0
