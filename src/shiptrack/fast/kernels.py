@@ -268,6 +268,27 @@ def rhs(t: float, y: np.ndarray, p: np.ndarray, tau_w: np.ndarray, dy: np.ndarra
     dy[8] = Cf2 * (A2 - th2) + k2 * (A2 + th2 + r - vd2)
 
 
+@njit(cache=True, inline="always")
+def _coriolis_jacobian(p, off, w0, w1, w2, out):
+    """``out = d(C(w) w)/dw`` (3x3) for ``M = p[off:off + 9]`` (row-major, symmetric).
+
+    ``C(w) w = [-(M w)_2 w_3, (M w)_1 w_3, (M w)_2 w_1 - (M w)_1 w_2]`` (eq 1's
+    Coriolis term, physical sign; 1-based indices).  Used for the plant's
+    ``C(nu) nu`` and the control law's ``C(beta) beta`` in :func:`jacobian`.
+    """
+    m0 = p[off] * w0 + p[off + 1] * w1 + p[off + 2] * w2
+    m1 = p[off + 3] * w0 + p[off + 4] * w1 + p[off + 5] * w2
+    out[0, 0] = -w2 * p[off + 3]
+    out[0, 1] = -w2 * p[off + 4]
+    out[0, 2] = -w2 * p[off + 5] - m1
+    out[1, 0] = w2 * p[off]
+    out[1, 1] = w2 * p[off + 1]
+    out[1, 2] = w2 * p[off + 2] + m0
+    out[2, 0] = w0 * p[off + 3] + m1 - w1 * p[off]
+    out[2, 1] = w0 * p[off + 4] - w1 * p[off + 1] - m0
+    out[2, 2] = w0 * p[off + 5] - w1 * p[off + 2]
+
+
 @njit(cache=True)
 def jacobian(
     t: float, y: np.ndarray, p: np.ndarray, jac: np.ndarray, work: np.ndarray, dfdt: np.ndarray
@@ -368,18 +389,8 @@ def jacobian(
     be2 = av[2]
     B0 = c * bv[0] + s * bv[1]
     B1 = -s * bv[0] + c * bv[1]
-    # K = d tau / d beta
-    q0 = p[P_MC] * be0 + p[P_MC + 1] * be1 + p[P_MC + 2] * be2
-    q1 = p[P_MC + 3] * be0 + p[P_MC + 4] * be1 + p[P_MC + 5] * be2
-    K[0, 0] = -be2 * p[P_MC + 3]
-    K[0, 1] = -be2 * p[P_MC + 4]
-    K[0, 2] = -be2 * p[P_MC + 5] - q1
-    K[1, 0] = be2 * p[P_MC]
-    K[1, 1] = be2 * p[P_MC + 1]
-    K[1, 2] = be2 * p[P_MC + 2] + q0
-    K[2, 0] = be0 * p[P_MC + 3] + q1 - be1 * p[P_MC]
-    K[2, 1] = be0 * p[P_MC + 4] - be1 * p[P_MC + 1] - q0
-    K[2, 2] = be0 * p[P_MC + 5] - be1 * p[P_MC + 2]
+    # K = d tau / d beta: first d(C_c(beta) beta)/d beta
+    _coriolis_jacobian(p, P_MC, be0, be1, be2, K)
     for a in range(3):
         mc0 = p[P_MC + 3 * a]
         mc1 = p[P_MC + 3 * a + 1]
@@ -406,17 +417,7 @@ def jacobian(
                 acc += p[P_MINV + 3 * a + m] * dtau[m, col]
             jac[3 + a, col if col < 3 else col + 3] = acc
     # d nu' / d nu = -M^{-1} (dC(nu)nu/dnu + D)  (plant's M and D)
-    m0 = p[P_M] * u + p[P_M + 1] * v + p[P_M + 2] * r
-    m1 = p[P_M + 3] * u + p[P_M + 4] * v + p[P_M + 5] * r
-    Q[0, 0] = -r * p[P_M + 3]
-    Q[0, 1] = -r * p[P_M + 4]
-    Q[0, 2] = -r * p[P_M + 5] - m1
-    Q[1, 0] = r * p[P_M]
-    Q[1, 1] = r * p[P_M + 1]
-    Q[1, 2] = r * p[P_M + 2] + m0
-    Q[2, 0] = u * p[P_M + 3] + m1 - v * p[P_M]
-    Q[2, 1] = u * p[P_M + 4] - v * p[P_M + 1] - m0
-    Q[2, 2] = u * p[P_M + 5] - v * p[P_M + 2]
+    _coriolis_jacobian(p, P_M, u, v, r, Q)
     for a in range(3):
         for b in range(3):
             acc = 0.0
