@@ -60,6 +60,7 @@ class BenchConfig:
     scipy_repeats: int = 3
     scipy_budget_s: float = 60.0
     batch_runs: int = 1000
+    batch_repeats: int = 2
     batch_t_final: float = 60.0
     c_batch_runs: int = 1000
     latency_calls: int = 200_000
@@ -71,8 +72,8 @@ class BenchConfig:
     def quick(cls) -> BenchConfig:
         return cls(
             t_final=5.0, repeats=3, scipy_repeats=1, scipy_budget_s=10.0, batch_runs=8,
-            batch_t_final=1.0, c_batch_runs=8, latency_calls=20_000, end_to_end=True,
-            e2e_cold=False, e2e_repeats=1,
+            batch_repeats=1, batch_t_final=1.0, c_batch_runs=8, latency_calls=20_000,
+            end_to_end=True, e2e_cold=False, e2e_repeats=1,
         )
 
 
@@ -435,16 +436,25 @@ def _batch(cfg: BenchConfig, exe: Path | None, workdir: Path, log) -> dict[str, 
                            "k2": -3e6, "hold_s": 0.1, "segments_per_run": int(nseg[0]),
                            "rtol": 1e-8, "atol": 1e-8}
     cores = numba.config.NUMBA_NUM_THREADS
-    for threads in sorted({1, cores}):
-        res = run_packed(y0, p, breaks, forces, nseg, grid, opts, threads=threads)
-        out[f"fast_{threads}_threads"] = {
-            "wall_s": res.wall_time, "runs_per_s": cfg.batch_runs / res.wall_time,
-            "ok": int(res.success.sum()),
-            "filter_singular": int((res.status_code == 1).sum()),
-            "mean_steps": float(res.stats[:, 3].mean()),
-            "mean_nfev": float(res.stats[:, 0].mean()),
-        }
-        log(f"  batch fast, {threads} thread(s): {cfg.batch_runs / res.wall_time:9.1f} runs/s")
+    walls: dict[int, list[float]] = {t: [] for t in sorted({1, cores})}
+    # Alternate 1 thread / all threads, cfg.batch_repeats times, and keep the best of
+    # each (as for single runs): a burst of load from another process then hits one
+    # repeat, not the ratio.
+    for _ in range(cfg.batch_repeats):
+        for threads in walls:
+            res = run_packed(y0, p, breaks, forces, nseg, grid, opts, threads=threads)
+            walls[threads].append(res.wall_time)
+            out[f"fast_{threads}_threads"] = {
+                "wall_s": min(walls[threads]), "all_wall_s": list(walls[threads]),
+                "runs_per_s": cfg.batch_runs / min(walls[threads]),
+                "ok": int(res.success.sum()),
+                "filter_singular": int((res.status_code == 1).sum()),
+                "mean_steps": float(res.stats[:, 3].mean()),
+                "mean_nfev": float(res.stats[:, 0].mean()),
+            }
+    for threads, w in walls.items():
+        log(f"  batch fast, {threads} thread(s): {cfg.batch_runs / min(w):9.1f} runs/s "
+            f"(best of {len(w)}: " + ", ".join(f"{cfg.batch_runs / x:.1f}" for x in w) + ")")
     out["cores"] = cores
     one = out["fast_1_threads"]["runs_per_s"]
     out["speedup_all_cores"] = out[f"fast_{cores}_threads"]["runs_per_s"] / one
