@@ -61,6 +61,7 @@ class BenchConfig:
     scipy_budget_s: float = 60.0
     batch_runs: int = 1000
     batch_repeats: int = 2
+    batch_blocks: int = 5
     batch_t_final: float = 60.0
     c_batch_runs: int = 1000
     latency_calls: int = 200_000
@@ -72,8 +73,8 @@ class BenchConfig:
     def quick(cls) -> BenchConfig:
         return cls(
             t_final=5.0, repeats=3, scipy_repeats=1, scipy_budget_s=10.0, batch_runs=8,
-            batch_repeats=1, batch_t_final=1.0, c_batch_runs=8, latency_calls=20_000,
-            end_to_end=True, e2e_cold=False, e2e_repeats=1,
+            batch_repeats=1, batch_blocks=2, batch_t_final=1.0, c_batch_runs=8,
+            latency_calls=20_000, end_to_end=True, e2e_cold=False, e2e_repeats=1,
         )
 
 
@@ -436,25 +437,47 @@ def _batch(cfg: BenchConfig, exe: Path | None, workdir: Path, log) -> dict[str, 
                            "k2": -3e6, "hold_s": 0.1, "segments_per_run": int(nseg[0]),
                            "rtol": 1e-8, "atol": 1e-8}
     cores = numba.config.NUMBA_NUM_THREADS
-    walls: dict[int, list[float]] = {t: [] for t in sorted({1, cores})}
-    # Alternate 1 thread / all threads, cfg.batch_repeats times, and keep the best of
-    # each (as for single runs): a burst of load from another process then hits one
-    # repeat, not the ratio.
+    configs = sorted({1, cores})
+    n = y0.shape[0]
+    edges = np.linspace(0, n, max(1, min(cfg.batch_blocks, n)) + 1).astype(int)
+    walls: dict[int, list[float]] = {t: [] for t in configs}
+    codes: dict[int, np.ndarray] = {}
+    steps: dict[int, np.ndarray] = {}
+    nfev: dict[int, np.ndarray] = {}
+    # The machine's speed drifts by 10-30 % over tens of seconds (other tenants,
+    # clocks).  So the batch runs in blocks, each block on 1 thread and then on all,
+    # and a configuration's time is the sum over the blocks: a slow spell hits both.
+    # Best of cfg.batch_repeats such passes, as for single runs.
     for _ in range(cfg.batch_repeats):
-        for threads in walls:
-            res = run_packed(y0, p, breaks, forces, nseg, grid, opts, threads=threads)
-            walls[threads].append(res.wall_time)
-            out[f"fast_{threads}_threads"] = {
-                "wall_s": min(walls[threads]), "all_wall_s": list(walls[threads]),
-                "runs_per_s": cfg.batch_runs / min(walls[threads]),
-                "ok": int(res.success.sum()),
-                "filter_singular": int((res.status_code == 1).sum()),
-                "mean_steps": float(res.stats[:, 3].mean()),
-                "mean_nfev": float(res.stats[:, 0].mean()),
-            }
-    for threads, w in walls.items():
-        log(f"  batch fast, {threads} thread(s): {cfg.batch_runs / min(w):9.1f} runs/s "
-            f"(best of {len(w)}: " + ", ".join(f"{cfg.batch_runs / x:.1f}" for x in w) + ")")
+        total = dict.fromkeys(configs, 0.0)
+        parts: dict[int, list] = {t: [] for t in configs}
+        for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+            sl = slice(lo, hi)
+            for threads in configs:
+                res = run_packed(y0[sl], p[sl], breaks[sl], forces[sl], nseg[sl], grid,
+                                 opts[sl], threads=threads)
+                total[threads] += res.wall_time
+                parts[threads].append(res)
+        for threads in configs:
+            walls[threads].append(total[threads])
+            codes[threads] = np.concatenate([r.status_code for r in parts[threads]])
+            steps[threads] = np.concatenate([r.stats[:, 3] for r in parts[threads]])
+            nfev[threads] = np.concatenate([r.stats[:, 0] for r in parts[threads]])
+    for threads in configs:
+        best = min(walls[threads])
+        out[f"fast_{threads}_threads"] = {
+            "wall_s": best, "all_wall_s": walls[threads], "blocks": len(edges) - 1,
+            "runs_per_s": n / best, "ok": int((codes[threads] == 0).sum()),
+            "filter_singular": int((codes[threads] == 1).sum()),
+            "mean_steps": float(steps[threads].mean()),
+            "mean_nfev": float(nfev[threads].mean()),
+        }
+        log(f"  batch fast, {threads} thread(s): {n / best:9.1f} runs/s "
+            f"(best of {len(walls[threads])}: "
+            + ", ".join(f"{n / x:.1f}" for x in walls[threads]) + ")")
+    if len(configs) > 1:
+        same = np.array_equal(codes[configs[0]], codes[configs[-1]])
+        out["same_statuses_on_1_and_all_threads"] = bool(same)
     out["cores"] = cores
     one = out["fast_1_threads"]["runs_per_s"]
     out["speedup_all_cores"] = out[f"fast_{cores}_threads"]["runs_per_s"] / one
