@@ -68,6 +68,7 @@ class BenchConfig:
     end_to_end: bool = True
     e2e_cold: bool = True
     e2e_repeats: int = 3
+    e2e_cold_repeats: int = 3
 
     @classmethod
     def quick(cls) -> BenchConfig:
@@ -547,8 +548,10 @@ def _end_to_end(cfg: BenchConfig, workdir: Path) -> dict[str, Any]:
     for comparison.  Cold runs use an empty ``NUMBA_CACHE_DIR``, as right
     after install: ``cli`` then runs the reference simulator while a detached
     process compiles the kernels (the run does not wait for it), and
-    ``cli_fast`` compiles in the foreground before it simulates.  Warm runs
-    follow once the cache is complete and no compiler is running.  Without
+    ``cli_fast`` compiles in the foreground before it simulates.  ``cli``'s
+    cold time is the best of ``cfg.e2e_cold_repeats`` such first runs, each
+    with its own empty cache (all are kept).  Warm runs follow once the cache
+    is complete and no compiler is running.  Without
     ``cfg.e2e_cold`` (quick mode) only warm runs are timed, with numba's
     default cache.
     """
@@ -570,18 +573,25 @@ def _end_to_end(cfg: BenchConfig, workdir: Path) -> dict[str, Any]:
     for name, cmd in commands.items():
         cold, codes = None, []
         env = dict(base_env)
+        colds: list[float] = []
         if cfg.e2e_cold and name != "cli_reference":
-            env["NUMBA_CACHE_DIR"] = str(workdir / f"numba-cache-{name}")
-            cold, rc = _wall(cmd, env)  # an empty cache, as after install
-            codes.append(rc)
-            subprocess.run(_COMPILE, env=env, capture_output=True)  # cache complete
-            _wait_for_background_compilers()
+            # Each cold run gets its own empty cache, as right after install; the
+            # compiler it leaves behind finishes before the next timing starts.
+            for k in range(cfg.e2e_cold_repeats if name == "cli" else 1):
+                env["NUMBA_CACHE_DIR"] = str(workdir / f"numba-cache-{name}-{k}")
+                wall, rc = _wall(cmd, env)
+                colds.append(wall)
+                codes.append(rc)
+                subprocess.run(_COMPILE, env=env, capture_output=True)  # cache complete
+                _wait_for_background_compilers()
+            cold = min(colds)
         warm = [_wall(cmd, env) for _ in range(cfg.e2e_repeats)]
         codes += [c for _, c in warm]
         best = min(w for w, _ in warm)
         out[name] = {
             "command": "shiptrack " + " ".join(cmd[3:-2]),
-            "cold_s": cold, "warm_s": best, "warm_all_s": [w for w, _ in warm],
+            "cold_s": cold, "cold_all_s": colds, "warm_s": best,
+            "warm_all_s": [w for w, _ in warm],
             "exit_codes": codes,
             "cold_over_floor": None if cold is None else cold / floor,
             "warm_over_floor": best / floor,
