@@ -532,6 +532,14 @@ def test_cli_auto_engine_compiles_in_the_background_when_cold(tmp_path, capsys, 
     assert started == [1]
     summary = json.loads((tmp_path / "warm" / "summary.json").read_text())
     assert summary["solver"]["method"] == "radau5-compiled"
+    monkeypatch.setattr(policy, "compiled", lambda: False)
+    monkeypatch.setattr(policy, "compiling", lambda: True)  # an earlier run's compiler
+    monkeypatch.setattr(policy, "compile_in_background",
+                        lambda: None if policy.compiling() else started.append(1))
+    assert main([*args, "--out", str(tmp_path / "second")]) == 0
+    out = capsys.readouterr().out
+    assert "an earlier run is compiling it" in out and started == [1]
+    assert "compiling the fast path in the background (about" not in out
     ref_only = [*args, "--set", 'simulation.method="LSODA"', "--out", str(tmp_path / "lsoda")]
     monkeypatch.setattr(policy, "compiled", lambda: False)
     assert main(ref_only) == 0 and started == [1]  # not covered: nothing to compile for

@@ -72,7 +72,10 @@ def _engine_line(scenario, result) -> str:
         elif not available():
             line += "; numba is not installed, so the fast path is off"
         else:
-            line += "; the fast path is not compiled yet"
+            from shiptrack.fast.policy import compiling
+
+            line += "; the fast path is not compiled yet" + (
+                " (an earlier run is compiling it in the background)" if compiling() else "")
     return line
 
 
