@@ -70,3 +70,26 @@ def test_helper_exits_cleanly_when_the_pipe_closes():
     proc.stdin.close()  # no result will come
     assert proc.wait(timeout=60) == 0
     worker.close()
+
+
+def test_wire_format_is_data_only(result):
+    """Header JSON + .npz: arrays round-trip exactly, and pickled objects are refused."""
+    import io
+
+    import numpy as np
+
+    from shiptrack import figure_worker as fw
+    from shiptrack.plotting import PlotData
+
+    data = PlotData.of(result)
+    arrays = {k: v for k, v in vars(data).items() if isinstance(v, np.ndarray)}
+    buf = io.BytesIO()
+    fw._send(buf, {"title": data.title}, arrays)
+    header, back = fw._receive(io.BytesIO(buf.getvalue()))
+    assert header == {"title": data.title} and set(back) == set(arrays)
+    for k, v in arrays.items():
+        np.testing.assert_array_equal(back[k], v)
+    evil = io.BytesIO()
+    fw._send(evil, {}, {"x": np.array([object()], dtype=object)})
+    with pytest.raises(ValueError, match="allow_pickle"):
+        fw._receive(io.BytesIO(evil.getvalue()))

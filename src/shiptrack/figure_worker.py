@@ -9,9 +9,10 @@ scenario and simulates, receives the finished result over a pipe, draws, and
 replies with the file names or the error.
 
 The worker is a fresh interpreter (``python -m shiptrack.figure_worker``), not
-a fork, so it is safe on every platform and next to threads.  The payload is
-a pickle written by the parent into the child's stdin: a private pipe between
-two processes of the same program, never a file or user input.  If the
+a fork, so it is safe on every platform and next to threads.  The message is
+data only: a JSON header (the title, the output directory) and the plotted
+arrays as an ``.npz`` read with ``allow_pickle=False``
+(:class:`shiptrack.plotting.PlotData`).  If the
 worker cannot be started or dies, :meth:`FigureWorker.write` draws in the
 calling process instead, so no figure is lost.  ``SHIPTRACK_FIGURE_WORKER=0``
 turns the worker off.
@@ -19,37 +20,52 @@ turns the worker off.
 
 from __future__ import annotations
 
+import io
+import json
 import os
-import pickle
 import struct
 import subprocess
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, BinaryIO
 
+import numpy as np
+
 if TYPE_CHECKING:
     from shiptrack.result import SimulationResult
 
 __all__ = ["FigureWorker", "main"]
 
-_HEADER = struct.Struct("<Q")
+# One message: two little-endian uint64 lengths, a UTF-8 JSON header and an .npz
+# archive of plain float arrays (read with allow_pickle=False): data, never code.
+_HEADER = struct.Struct("<QQ")
 
 
-def _send(stream: BinaryIO, obj: object) -> None:
-    data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
-    stream.write(_HEADER.pack(len(data)) + data)
+def _send(stream: BinaryIO, header: dict, arrays: dict[str, np.ndarray] | None = None) -> None:
+    head = json.dumps(header).encode()
+    buf = io.BytesIO()
+    if arrays:
+        np.savez(buf, **arrays)
+    body = buf.getvalue()
+    stream.write(_HEADER.pack(len(head), len(body)) + head + body)
     stream.flush()
 
 
-def _receive(stream: BinaryIO) -> object:
-    header = stream.read(_HEADER.size)
-    if len(header) < _HEADER.size:
-        raise EOFError("the other process closed the pipe")
-    (size,) = _HEADER.unpack(header)
+def _read_exactly(stream: BinaryIO, size: int) -> bytes:
     data = stream.read(size)
     if len(data) < size:
-        raise EOFError("the other process closed the pipe mid-message")
-    return pickle.loads(data)
+        raise EOFError("the other process closed the pipe")
+    return data
+
+
+def _receive(stream: BinaryIO) -> tuple[dict, dict[str, np.ndarray]]:
+    n_head, n_body = _HEADER.unpack(_read_exactly(stream, _HEADER.size))
+    header = json.loads(_read_exactly(stream, n_head).decode())
+    arrays: dict[str, np.ndarray] = {}
+    if n_body:
+        with np.load(io.BytesIO(_read_exactly(stream, n_body)), allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+    return header, arrays
 
 
 class FigureWorker:
@@ -88,13 +104,17 @@ class FigureWorker:
 
     def submit(self, result: SimulationResult, out_dir: Path) -> None:
         """Hand the result to the helper; returns at once (the helper draws meanwhile)."""
+        from shiptrack.plotting import PlotData
+
         self._pending = (result, Path(out_dir))
         if self._proc is None:
             return
+        data = PlotData.of(result)
+        arrays = {k: v for k, v in vars(data).items() if isinstance(v, np.ndarray)}
         try:
-            _send(self._proc.stdin, self._pending)
+            _send(self._proc.stdin, {"out_dir": str(out_dir), "title": data.title}, arrays)
             self._proc.stdin.close()
-        except (OSError, pickle.PicklingError, TypeError, AttributeError):
+        except OSError:
             self._abandon()
 
     def collect(self) -> list[Path]:
@@ -115,18 +135,16 @@ class FigureWorker:
         if self._proc is None:
             return write_figures(result, out_dir)
         try:
-            reply = _receive(self._proc.stdout)
-        except (EOFError, OSError, pickle.UnpicklingError):
+            reply, _ = _receive(self._proc.stdout)
+        except (EOFError, OSError, ValueError):
             self._abandon()
             return write_figures(result, out_dir)  # the helper died: draw here
         self._proc.wait()
-        kind, payload = reply
-        if kind == "ok":
-            return [out_dir / name for name in payload]
-        if kind == "oserror":
-            errno, strerror, filename = payload
-            raise OSError(errno, strerror, filename)
-        raise RuntimeError(f"drawing the figures failed: {payload}")
+        if reply["kind"] == "ok":
+            return [out_dir / name for name in reply["files"]]
+        if reply["kind"] == "oserror":
+            raise OSError(reply["errno"], reply["strerror"], reply["filename"])
+        raise RuntimeError(f"drawing the figures failed: {reply['message']}")
 
     def close(self) -> None:
         """Release the helper; one that never got a result is stopped at once."""
@@ -153,22 +171,27 @@ class FigureWorker:
 def main() -> int:
     """The helper: import matplotlib, wait for one result on stdin, draw, reply on stdout."""
     stdin, stdout = sys.stdin.buffer, sys.stdout.buffer
-    import shiptrack.plotting  # noqa: F401  (matplotlib: the import that overlaps the run)
+    import matplotlib.figure  # noqa: F401  (the imports that overlap the run)
+    import matplotlib.ticker  # noqa: F401
+
     from shiptrack.output import write_figures
+    from shiptrack.plotting import PlotData
 
     try:
-        result, out_dir = _receive(stdin)
+        header, arrays = _receive(stdin)
     except EOFError:
         return 0  # the parent needed no figures after all
     try:
-        paths = write_figures(result, out_dir)
+        data = PlotData(**arrays, title=str(header["title"]))
+        paths = write_figures(data, Path(header["out_dir"]))
     except OSError as exc:
-        _send(stdout, ("oserror", (exc.errno, exc.strerror, exc.filename)))
+        _send(stdout, {"kind": "oserror", "errno": exc.errno, "strerror": exc.strerror,
+                       "filename": None if exc.filename is None else str(exc.filename)})
         return 1
     except Exception as exc:  # reported to the parent, which raises it
-        _send(stdout, ("error", f"{type(exc).__name__}: {exc}"))
+        _send(stdout, {"kind": "error", "message": f"{type(exc).__name__}: {exc}"})
         return 1
-    _send(stdout, ("ok", [p.name for p in paths]))
+    _send(stdout, {"kind": "ok", "files": [p.name for p in paths]})
     return 0
 
 

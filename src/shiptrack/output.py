@@ -13,6 +13,7 @@ from shiptrack.result import SimulationResult
 
 if TYPE_CHECKING:
     from shiptrack.figure_worker import FigureWorker
+    from shiptrack.plotting import PlotData
 
 __all__ = ["write_timeseries", "write_summary", "write_figures", "write_run"]
 
@@ -31,11 +32,13 @@ def write_summary(summary: dict[str, Any], path: Path) -> None:
     path.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
 
 
-def write_figures(result: SimulationResult, out_dir: Path) -> list[Path]:
+def write_figures(result: SimulationResult | PlotData, out_dir: Path) -> list[Path]:
     """Tracking errors, x-y track and controls as PNG files."""
+    from shiptrack.plotting import plot
+
     paths = []
     for kind, filename in FIGURES.items():
-        fig = result.plot(kind)
+        fig = plot(result, kind)
         path = out_dir / filename
         fig.savefig(path, dpi=110)
         paths.append(path)

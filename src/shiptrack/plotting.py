@@ -2,21 +2,24 @@
 
 Uses ``matplotlib.figure.Figure`` directly (no pyplot state, no GUI backend) and
 fixed margins: constrained layout cost more than half of the plotting time.
+matplotlib is imported by the plotting functions, not by this module, so that
+:class:`PlotData` is cheap to use where nothing is drawn.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from matplotlib.figure import Figure
-from matplotlib.ticker import FuncFormatter
 
 if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
     from shiptrack.result import SimulationResult
 
-__all__ = ["plot", "plot_errors", "plot_track", "plot_controls", "KINDS"]
+__all__ = ["plot", "plot_errors", "plot_track", "plot_controls", "KINDS", "PlotData", "PLOTTED"]
 
 
 #: Most points drawn per line of the error and track plots; longer runs are strided
@@ -33,7 +36,36 @@ def _decade_label(x: float, pos: int | None = None) -> str:
     return f"1e{round(math.log10(x)):d}" if x > 0 else ""
 
 
-def _title(result: SimulationResult) -> str:
+#: The arrays the figures draw (``tau_command`` only for sampled-data runs).
+PLOTTED = ("t", "e", "eta", "eta_d", "tau", "tau_command")
+
+
+@dataclass(frozen=True)
+class PlotData:
+    """What the figures need of a result: the :data:`PLOTTED` arrays and the title.
+
+    Plain arrays and a string, so that it can cross a process boundary as data
+    (:mod:`shiptrack.figure_worker`); build it with :meth:`of`.
+    """
+
+    t: np.ndarray
+    e: np.ndarray
+    eta: np.ndarray
+    eta_d: np.ndarray
+    tau: np.ndarray
+    title: str
+    tau_command: np.ndarray | None = None
+
+    @classmethod
+    def of(cls, result: SimulationResult) -> PlotData:
+        arrays = {k: getattr(result, k, None) for k in PLOTTED}
+        return cls(**{k: np.asarray(v) for k, v in arrays.items() if v is not None},
+                   title=_title(result))
+
+
+def _title(result: SimulationResult | PlotData) -> str:
+    if isinstance(result, PlotData):
+        return result.title
     sc = result.scenario
     name = (sc.name or "run") if sc is not None else "run"
     k2 = f", k2 = {sc.controller.k2:.3g}, {sc.controller.feedback} feedback" if sc else ""
@@ -50,6 +82,9 @@ def plot_errors(result: SimulationResult) -> Figure:
     The top panel is linear (as in the paper); the bottom one shows ``|e|`` on a
     log scale so the exponential convergence is visible.
     """
+    from matplotlib.figure import Figure
+    from matplotlib.ticker import FuncFormatter
+
     fig = Figure(figsize=(8, 6))
     fig.subplots_adjust(left=0.1, right=0.97, bottom=0.09, top=0.94, hspace=0.08)
     ax, ax_log = fig.subplots(2, 1, sharex=True)
@@ -73,6 +108,8 @@ def plot_errors(result: SimulationResult) -> Figure:
 
 def plot_track(result: SimulationResult) -> Figure:
     """Ship track against the reference in the horizontal plane (east right, north up)."""
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(6, 6))
     fig.subplots_adjust(left=0.13, right=0.96, bottom=0.09, top=0.93)
     ax = fig.subplots()
@@ -91,6 +128,8 @@ def plot_track(result: SimulationResult) -> Figure:
 
 def plot_controls(result: SimulationResult) -> Figure:
     """Commanded surge and sway force (N) and yaw moment (N m) against time."""
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(8, 6))
     fig.subplots_adjust(left=0.12, right=0.97, bottom=0.09, top=0.94, hspace=0.12)
     axes = fig.subplots(3, 1, sharex=True)
