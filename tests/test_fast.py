@@ -448,6 +448,11 @@ def test_one_background_compiler_at_a_time(monkeypatch, tmp_path):
     assert policy.compiling()
     assert policy.compile_in_background() is None
     assert len(launched) == 1 and launched[0][1:3] == ["-m", "shiptrack.fast.compile"]
+    policy.release_compile_lock(os.getpid() + 1)  # not the holder: the lock stays
+    assert policy.compiling()
+    policy.release_compile_lock(os.getpid())
+    assert not policy.compiling() and not policy._lock_path().exists()
+    assert policy.compile_in_background() is not None and len(launched) == 2
     policy._lock_path().write_text("999999999\n")  # a compiler that has exited
     assert not policy.compiling()
 

@@ -25,13 +25,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         seconds = warm_up()
     finally:
-        lock = policy._lock_path()
-        if lock is not None and lock.exists():
-            try:
-                if int(lock.read_text().strip() or 0) == os.getpid():
-                    lock.unlink()
-            except (OSError, ValueError):
-                pass
+        policy.release_compile_lock(os.getpid())
     if not args.quiet:
         state = "loaded from the cache" if was_cached else "compiled into the cache"
         print(f"shiptrack fast path {state} in {seconds:.2f} s")

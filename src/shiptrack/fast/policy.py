@@ -30,7 +30,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "unsupported", "compiled", "mark_compiled", "marker_path", "compiling",
-    "compile_in_background", "compile_if_missing", "simulate_auto",
+    "release_compile_lock", "compile_in_background", "compile_if_missing", "simulate_auto",
 ]
 
 
@@ -141,17 +141,34 @@ def _lock_path() -> Path | None:
     return None if marker is None else marker.with_name(marker.name + ".compiling")
 
 
-def compiling() -> bool:
-    """True while a compiler started by :func:`compile_in_background` is still running."""
-    lock = _lock_path()
+def _lock_pid(lock: Path | None) -> int | None:
+    """The pid in a compile lock younger than ``_LOCK_MAX_AGE_S``, else None."""
     if lock is None:
-        return False
+        return None
     try:
         pid = int(lock.read_text().strip() or 0)
         age = time.time() - lock.stat().st_mtime
     except (OSError, ValueError):
-        return False
+        return None
     if pid <= 0 or age > _LOCK_MAX_AGE_S:  # a crashed compiler's pid may be reused
+        return None
+    return pid
+
+
+def release_compile_lock(pid: int) -> None:
+    """Remove the compile lock if process ``pid`` holds it (the compiler, when done)."""
+    lock = _lock_path()
+    if lock is not None and _lock_pid(lock) == pid:
+        try:
+            lock.unlink()
+        except OSError:
+            pass
+
+
+def compiling() -> bool:
+    """True while a compiler started by :func:`compile_in_background` is still running."""
+    pid = _lock_pid(_lock_path())
+    if pid is None:
         return False
     try:
         os.kill(pid, 0)
