@@ -1,7 +1,7 @@
 /*
  * C / SUNDIALS CVODE reference of the shiptrack closed loop (benchmark only).
  *
- * The same mathematics as src/shiptrack/fast/kernels.py: plant (1), the
+ * The same mathematics as src/shiptrack/sim/compiled/kernels.py: plant (1), the
  * corrected control law (16) and filter (12) in the theta = Atan(f) form,
  * state y = [eta(3), nu(3), theta(3)], with the analytic Jacobian.  CVODE
  * (BDF, dense direct solver, analytic Jacobian) integrates each constant
@@ -9,7 +9,7 @@
  * a C user would drive it.  Terminal events (filter singularity, divergence)
  * are CVODE root functions.
  *
- * Built and run by `shiptrack bench` (src/shiptrack/bench.py):
+ * Built and run by `shiptrack bench` (src/shiptrack/studies/bench.py):
  *   gcc -O3 -o closed_loop_cvode closed_loop_cvode.c \
  *       -lsundials_cvode -lsundials_nvecserial -lsundials_sunmatrixdense \
  *       -lsundials_sunlinsoldense -lm

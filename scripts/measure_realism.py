@@ -13,17 +13,18 @@ import sys
 
 import numpy as np
 
-from shiptrack import vessel_library as lib
-from shiptrack.controller import AtanTracking
-from shiptrack.environment import Environment, GaussMarkovCurrent, Waves, Wind
-from shiptrack.model_error import scale_plant
-from shiptrack.reference import Sinusoid, paper_reference
-from shiptrack.sampled import SampledController
-from shiptrack.sampled_loop import LoopOptions, simulate_sampled
-from shiptrack.scenario import Scenario
-from shiptrack.sensors import Compass, Gnss, SensorSuite
-from shiptrack.simulate import SimulationOptions, simulate
-from shiptrack.vessel import monohull_32m, monohull_32m_ocr
+from shiptrack.model import vessel_library as lib
+from shiptrack.control.controller import AtanTracking
+from shiptrack.world.environment import Environment, GaussMarkovCurrent, Waves, Wind
+from shiptrack.model.model_error import scale_plant
+from shiptrack.world.reference import Sinusoid, paper_reference
+from shiptrack.control.sampled import SampledController
+from shiptrack.sim.sampled_loop import LoopOptions, simulate_sampled
+from shiptrack.io.scenario import Scenario
+from shiptrack.world.sensors import Compass, Gnss, SensorSuite
+from shiptrack.sim.continuous import SimulationOptions
+from shiptrack.sim.engine import simulate
+from shiptrack.model.vessel import monohull_32m, monohull_32m_ocr
 
 ETA0, NU0 = np.array([5.0, 5.0, 0.5]), np.zeros(3)
 

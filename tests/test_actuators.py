@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from shiptrack.actuators import Actuators, thrust_limits_from_bollard_pull
-from shiptrack.controller import AtanTracking
-from shiptrack.reference import paper_reference
-from shiptrack.sampled import SampledController
-from shiptrack.sampled_loop import LoopOptions, simulate_sampled
-from shiptrack.vessel import monohull_32m_ocr
+from shiptrack.control.controller import AtanTracking
+from shiptrack.control.sampled import SampledController
+from shiptrack.model.vessel import monohull_32m_ocr
+from shiptrack.sim.sampled_loop import LoopOptions, simulate_sampled
+from shiptrack.world.actuators import Actuators, thrust_limits_from_bollard_pull
+from shiptrack.world.reference import paper_reference
 
 LIMIT = np.array([2.5e5, 5e4, 6.4e5])
 
@@ -92,7 +92,7 @@ def test_saturated_surge_force_gives_the_analytic_speed():
 
 
 def test_constant_saturated_command_speed_matches_closed_form():
-    from shiptrack.plant import Plant
+    from shiptrack.model.plant import Plant
 
     v = monohull_32m_ocr()
     plant = Plant.from_vessel(v)

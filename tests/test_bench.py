@@ -11,7 +11,7 @@ import pytest
 
 pytest.importorskip("numba")
 
-from shiptrack.bench import python_rhs, run_bench  # noqa: E402
+from shiptrack.studies.bench import python_rhs, run_bench  # noqa: E402
 
 
 def test_quick_bench_writes_json_with_expected_keys(tmp_path):
@@ -48,10 +48,10 @@ def test_quick_bench_writes_json_with_expected_keys(tmp_path):
 def test_python_baseline_rhs_matches_compiled_rhs():
     import numpy as np
 
-    from shiptrack.fast import kernels as K
-    from shiptrack.fast.params import pack_params
-    from shiptrack.reference import paper_reference
-    from shiptrack.vessel import Vessel
+    from shiptrack.model.vessel import Vessel
+    from shiptrack.sim.compiled import kernels as K
+    from shiptrack.sim.compiled.params import pack_params
+    from shiptrack.world.reference import paper_reference
 
     v = Vessel(M=[[120e3, 1e3, 0], [1e3, 1779e3, 5e4], [0, 5e4, 636e5]],
                D=[215e2, 497e2, 802e4])

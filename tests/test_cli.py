@@ -11,7 +11,7 @@ import tomllib
 import pytest
 
 from shiptrack.cli import main
-from shiptrack.scenario import builtin_names, builtin_text
+from shiptrack.io.scenario import builtin_names, builtin_text
 
 SHORT = ["--set", "simulation.t_final=2.0", "--set", "simulation.output_dt=0.05"]
 

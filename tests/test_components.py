@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shiptrack.disturbance import NoDisturbance, RandomHeldForce
-from shiptrack.reference import Line, Sinusoid, paper_reference
-from shiptrack.vessel import Vessel, monohull_32m, monohull_32m_ocr, preset
+from shiptrack.model.vessel import Vessel, monohull_32m, monohull_32m_ocr, preset
+from shiptrack.world.disturbance import NoDisturbance, RandomHeldForce
+from shiptrack.world.reference import Line, Sinusoid, paper_reference
 
 REFERENCES = [
     paper_reference(),
@@ -112,8 +112,9 @@ def test_random_force_validation(mag, hold):
 
 
 def test_shipped_components_satisfy_the_interfaces():
-    """Every shipped implementation conforms to its role's protocol (interfaces.py)."""
-    from shiptrack import interfaces, load_scenario
+    """Every shipped implementation conforms to its role's protocol (blocks.py)."""
+    from shiptrack import blocks as interfaces
+    from shiptrack import load_scenario
 
     sc = load_scenario("realistic-cybership2")
     assert isinstance(sc.sampled.controller, interfaces.DiscreteController)

@@ -8,15 +8,15 @@ from pathlib import Path
 import matplotlib
 import pytest
 
-from shiptrack.result import COLUMNS
-from shiptrack.schema import KEYS, markdown_table
+from shiptrack.io.schema import KEYS, markdown_table
+from shiptrack.sim.result import COLUMNS
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 
 
 def test_scenarios_doc_has_the_generated_key_table():
     text = (DOCS / "scenarios.md").read_text()
-    assert markdown_table() in text, "regenerate the table: shiptrack.schema.markdown_table()"
+    assert markdown_table() in text, "regenerate the table: shiptrack.io.schema.markdown_table()"
     for key in KEYS:
         assert f"`{key}`" in text
 

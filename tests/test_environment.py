@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from shiptrack.disturbance import RandomHeldForce
-from shiptrack.environment import (
+from shiptrack.model.plant import Plant, current_in_body, damping_force
+from shiptrack.model.vessel import monohull_32m
+from shiptrack.world.disturbance import RandomHeldForce
+from shiptrack.world.environment import (
     ConstantCurrent,
     Environment,
     GaussMarkovCurrent,
@@ -26,8 +28,6 @@ from shiptrack.environment import (
     wave_force,
     wind_force,
 )
-from shiptrack.plant import Plant, current_in_body, damping_force
-from shiptrack.vessel import monohull_32m
 
 N_SIGMA = 4.5
 
@@ -86,7 +86,7 @@ def test_current_enters_through_relative_velocity():
                  @ f[:2])
         assert earth @ current > 0
     # no current: identical to the paper's model
-    from shiptrack.model import body_acceleration
+    from shiptrack.model.dynamics import body_acceleration
 
     nu, tau = np.array([1.0, -0.5, 0.02]), np.array([1e5, 2e4, 3e6])
     np.testing.assert_allclose(plant.acceleration(nu, tau), body_acceleration(v.M, v.D, nu, tau),

@@ -3,7 +3,7 @@
 Checks, on the project's own code:
 
 * the compiled right-hand side, analytic Jacobian and controller step equal
-  the reference ones (:mod:`shiptrack.simulate`, :mod:`shiptrack.control_law`)
+  the reference ones (:mod:`shiptrack.sim.continuous`, :mod:`shiptrack.control.control_law`)
   to round-off, for diagonal and full ``M``, ``D``, model mismatch, Sinusoid
   and Line references, with a disturbance;
 * whole runs agree with :func:`shiptrack.simulate` to ~1e-6 m on the paper
@@ -27,22 +27,23 @@ import pytest
 
 pytest.importorskip("numba")
 
-from shiptrack import control_law as law  # noqa: E402
-from shiptrack.controller import AtanTracking  # noqa: E402
-from shiptrack.disturbance import NoDisturbance, RandomHeldForce  # noqa: E402
-from shiptrack.fast import derive_seeds, monte_carlo, simulate_batch, simulate_fast  # noqa: E402
-from shiptrack.fast import kernels as K  # noqa: E402
-from shiptrack.fast.params import pack_params, scenario_arrays  # noqa: E402
-from shiptrack.reference import Line, Reference, paper_reference  # noqa: E402
-from shiptrack.result import Status  # noqa: E402
-from shiptrack.scenario import Scenario  # noqa: E402
-from shiptrack.simulate import (  # noqa: E402
+from shiptrack.control import control_law as law  # noqa: E402
+from shiptrack.control.controller import AtanTracking  # noqa: E402
+from shiptrack.io.scenario import Scenario  # noqa: E402
+from shiptrack.model.vessel import Vessel, monohull_32m, monohull_32m_ocr  # noqa: E402
+from shiptrack.sim.compiled import derive_seeds, monte_carlo, simulate_batch, simulate_fast  # noqa: E402
+from shiptrack.sim.compiled import kernels as K  # noqa: E402
+from shiptrack.sim.compiled.params import pack_params, scenario_arrays  # noqa: E402
+from shiptrack.sim.continuous import (  # noqa: E402
     SimulationOptions,
     _ClosedLoop,
     complex_step_jacobian,
     simulate_reference,
 )
-from shiptrack.vessel import Vessel, monohull_32m, monohull_32m_ocr  # noqa: E402
+from shiptrack.sim.engine import simulate_auto  # noqa: E402
+from shiptrack.sim.result import Status  # noqa: E402
+from shiptrack.world.disturbance import NoDisturbance, RandomHeldForce  # noqa: E402
+from shiptrack.world.reference import Line, Reference, paper_reference  # noqa: E402
 
 OCR = monohull_32m_ocr()
 FULL = Vessel(
@@ -197,7 +198,7 @@ def test_time_derivative_equals_complex_step_in_t(plant, model, ref):
 
 
 def test_derived_signals_equal_reference_formulas():
-    from shiptrack.fast.api import derived_signals
+    from shiptrack.sim.compiled.api import derived_signals
 
     for plant, model, ref in ((FULL, OCR, paper_reference()), (OCR, OCR, LINE)):
         sc = scenario(-3e6, vessel=plant, model=model, reference=ref)
@@ -230,8 +231,8 @@ def test_unsupported_reference_is_refused():
 
 def test_a_subclassed_reference_runs_on_the_reference_engine():
     """A Sinusoid subclass with its own evaluate() is not what the kernels compute."""
-    import shiptrack.fast as fast
-    from shiptrack.reference import Sinusoid
+    import shiptrack.sim.compiled as fast
+    from shiptrack.world.reference import Sinusoid
 
     class Shifted(Sinusoid):
         def evaluate(self, t):
@@ -241,13 +242,13 @@ def test_a_subclassed_reference_runs_on_the_reference_engine():
     sc = scenario(-10.0, reference=Shifted(amplitude=[10, 10, 0.5], omega=0.3,
                                            phase=[0, np.pi / 2, 0]), t_final=1.0)
     assert "Shifted" in fast.unsupported(sc)
-    r = fast.simulate_auto(sc)
+    r = simulate_auto(sc)
     assert r.stats["method"] == "BDF"
     np.testing.assert_allclose(r.eta_d[0], sc.reference.evaluate(0.0)[0])
 
 
 # ---------------------------------------------------------------------------
-# whole runs against shiptrack.simulate
+# whole runs against shiptrack.sim.continuous
 # ---------------------------------------------------------------------------
 
 
@@ -412,18 +413,17 @@ def test_seeds_are_deterministic_per_run():
 
 
 def test_simulate_auto_uses_the_fast_path_once_compiled(monkeypatch):
-    import shiptrack.fast as fast
-    from shiptrack.fast import api, policy
+    from shiptrack.sim.compiled import api, policy
 
     sc = scenario(-3e6, t_final=0.2, output_dt=0.05)
     api.warm_up()
     assert policy.compiled()  # warm_up wrote the marker and numba's cache has the kernels
-    assert fast.simulate_auto(sc).stats["method"] == "radau5-compiled"
+    assert simulate_auto(sc).stats["method"] == "radau5-compiled"
     monkeypatch.setattr(policy, "compiled", lambda: False)
     started = []
     monkeypatch.setattr(policy, "compile_in_background", lambda: started.append(1) or 1)
     monkeypatch.delenv("SHIPTRACK_NO_BACKGROUND_COMPILE", raising=False)
-    ref = fast.simulate_auto(sc)  # a library call never starts a compiler
+    ref = simulate_auto(sc)  # a library call never starts a compiler
     assert ref.stats["method"] == sc.options.method and started == []
     assert_runs_agree(simulate_fast(sc), ref)
     assert policy.compile_if_missing(sc) and started == [1]
@@ -433,7 +433,7 @@ def test_simulate_auto_uses_the_fast_path_once_compiled(monkeypatch):
 
 def test_one_background_compiler_at_a_time(monkeypatch, tmp_path):
     """A second cold run while the first one's compiler still runs starts no other."""
-    from shiptrack.fast import policy
+    from shiptrack.sim.compiled import policy
 
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
     launched = []
@@ -447,7 +447,7 @@ def test_one_background_compiler_at_a_time(monkeypatch, tmp_path):
     assert policy.compile_in_background() is not None
     assert policy.compiling()
     assert policy.compile_in_background() is None
-    assert len(launched) == 1 and launched[0][1:3] == ["-m", "shiptrack.fast.compile"]
+    assert len(launched) == 1 and launched[0][1:3] == ["-m", "shiptrack.sim.compiled.compile"]
     policy.release_compile_lock(os.getpid() + 1)  # not the holder: the lock stays
     assert policy.compiling()
     policy.release_compile_lock(os.getpid())
@@ -461,11 +461,11 @@ def test_one_background_compiler_at_a_time(monkeypatch, tmp_path):
     ("option", "value"), [("method", "LSODA"), ("filter_form", "xi")]
 )
 def test_auto_runs_reference_options_on_the_reference(option, value):
-    import shiptrack.fast as fast
+    import shiptrack.sim.compiled as fast
 
     sc = scenario(-10.0, feedback="output", t_final=0.5, output_dt=0.1, **{option: value})
     assert option in (fast.unsupported(sc) or "")
-    r = fast.simulate_auto(sc)
+    r = simulate_auto(sc)
     assert r.stats["method"] == sc.options.method
     assert r.stats["filter_form"] == "xi"  # output feedback at |k2| <= 100
     with pytest.raises(TypeError, match=option):
@@ -474,7 +474,7 @@ def test_auto_runs_reference_options_on_the_reference(option, value):
 
 def test_marker_names_the_cache_it_vouches_for(monkeypatch, tmp_path):
     """A marker is per NUMBA_CACHE_DIR: an empty cache directory is cold without numba."""
-    from shiptrack.fast import policy
+    from shiptrack.sim.compiled import policy
 
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "empty-cache"))
     path = policy.marker_path()
@@ -519,7 +519,7 @@ def test_cli_engine_fast_matches_reference(tmp_path, capsys):
 def test_cli_auto_engine_compiles_in_the_background_when_cold(tmp_path, capsys, monkeypatch):
     """The default engine runs the reference on a cold cache, then starts the compiler."""
     from shiptrack.cli import main
-    from shiptrack.fast import policy
+    from shiptrack.sim.compiled import policy
 
     started = []
     monkeypatch.setattr(policy, "compiled", lambda: False)

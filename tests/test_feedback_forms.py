@@ -12,12 +12,12 @@ import pytest
 from numpy.testing import assert_allclose
 from scipy.integrate import solve_ivp
 
-from shiptrack import control_law as law
-from shiptrack.controller import AtanTracking
-from shiptrack.reference import paper_reference
-from shiptrack.scenario import Scenario
-from shiptrack.simulate import SimulationOptions, simulate_reference
-from shiptrack.vessel import monohull_32m_ocr
+from shiptrack.control import control_law as law
+from shiptrack.control.controller import AtanTracking
+from shiptrack.io.scenario import Scenario
+from shiptrack.model.vessel import monohull_32m_ocr
+from shiptrack.sim.continuous import SimulationOptions, simulate_reference
+from shiptrack.world.reference import paper_reference
 
 V_OCR = monohull_32m_ocr()
 ETA0 = np.array([5.0, 5.0, 0.5])

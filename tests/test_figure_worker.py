@@ -6,9 +6,9 @@ from __future__ import annotations
 import pytest
 
 from shiptrack import load_scenario
-from shiptrack.figure_worker import FigureWorker
-from shiptrack.output import FIGURES, write_run
-from shiptrack.simulate import simulate_reference
+from shiptrack.io.figure_worker import FigureWorker
+from shiptrack.io.output import FIGURES, write_run
+from shiptrack.sim.continuous import simulate_reference
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -78,8 +78,8 @@ def test_wire_format_is_data_only(result):
 
     import numpy as np
 
-    from shiptrack import figure_worker as fw
-    from shiptrack.plotting import PlotData
+    from shiptrack.io import figure_worker as fw
+    from shiptrack.io.plotting import PlotData
 
     data = PlotData.of(result)
     arrays = {k: v for k, v in vars(data).items() if isinstance(v, np.ndarray)}

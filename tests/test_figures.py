@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from shiptrack import load_scenario, simulate
-from shiptrack.report import settling_time
+from shiptrack.io.report import settling_time
 
 
 @pytest.fixture(scope="module")

@@ -12,11 +12,11 @@ from functools import lru_cache
 import numpy as np
 import pytest
 
-from shiptrack.controller import AtanTracking
-from shiptrack.reference import paper_reference
-from shiptrack.scenario import Scenario
-from shiptrack.simulate import SimulationOptions, simulate_reference
-from shiptrack.vessel import monohull_32m, monohull_32m_ocr
+from shiptrack.control.controller import AtanTracking
+from shiptrack.io.scenario import Scenario
+from shiptrack.model.vessel import monohull_32m, monohull_32m_ocr
+from shiptrack.sim.continuous import SimulationOptions, simulate_reference
+from shiptrack.world.reference import paper_reference
 
 
 def _paper_run(k2, t_final, vessel=None, feedback="output"):
@@ -151,7 +151,7 @@ def test_eq19_needs_sqrt3_pi_not_pi():
     ``|Atan f_i + Atan e_i| -> pi``.  The NOTES' generic gain bound uses
     ``abar = sqrt(3) pi + max|eta_d'|`` for this reason.
     """
-    from shiptrack.model import coriolis_earth_christoffel
+    from shiptrack.model.dynamics import coriolis_earth_christoffel
 
     v = monohull_32m_ocr()
     C_M = abs(v.M[0, 0] - v.M[1, 1]) / np.sqrt(3)

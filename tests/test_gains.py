@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shiptrack import gains, monohull_32m, monohull_32m_ocr, paper_reference
-from shiptrack.vessel import Vessel
+from shiptrack import monohull_32m, monohull_32m_ocr, paper_reference
+from shiptrack.control import gains
+from shiptrack.model.vessel import Vessel
 
 VESSELS = [monohull_32m(), monohull_32m_ocr()]
 

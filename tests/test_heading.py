@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from shiptrack import load_scenario
-from shiptrack.simulate import simulate_reference
+from shiptrack.sim.continuous import simulate_reference
 
 
 @pytest.mark.parametrize(

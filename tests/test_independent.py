@@ -1,4 +1,4 @@
-"""shiptrack.simulate against an independent implementation of the corrected closed loop.
+"""shiptrack.sim.continuous against an independent implementation of the corrected closed loop.
 
 ``tests/independent_impl.py`` is written from the paper and NOTES only (scalar
 body-frame equations, physical Coriolis sign, the corrected control law (16), filter
@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 
 import independent_impl as ind
-from shiptrack.controller import AtanTracking
-from shiptrack.reference import Line, Sinusoid, paper_reference
-from shiptrack.scenario import Scenario
-from shiptrack.simulate import SimulationOptions, simulate_reference
-from shiptrack.vessel import Vessel, monohull_32m, monohull_32m_ocr
+from shiptrack.control.controller import AtanTracking
+from shiptrack.io.scenario import Scenario
+from shiptrack.model.vessel import Vessel, monohull_32m, monohull_32m_ocr
+from shiptrack.sim.continuous import SimulationOptions, simulate_reference
+from shiptrack.world.reference import Line, Sinusoid, paper_reference
 
 T_FINAL = 10.0
 CUSTOM = {"m": [2e5, 3e5, 5e7], "d": [3e4, 1e5, 5e6]}
@@ -80,7 +80,7 @@ def _shiptrack(vessel, ref, k2, feedback, eta0, nu0, t_final=T_FINAL, rtol=1e-10
 def test_matches_independent_implementation(vname, rname, k2, feedback, start):
     """Plant (1) with physical Coriolis (NOTES), corrected control law (16) (M_eta factor,
     eta_d'' in the bracket, k2 < 0) and filter (12) / (24)-(25) with xi(0) = -k2 e(0):
-    shiptrack.simulate and the independent scalar implementation agree on eta(t) over
+    shiptrack.sim.continuous and the independent scalar implementation agree on eta(t) over
     10 s (sampled every 0.05 s) to 1e-5 m / rad and on theta(t) to 1e-5.
 
     Measured max |eta difference| over the 8 cases: 1.3e-7 (related-paper-k2=-1000,
@@ -107,7 +107,7 @@ def test_unwrapped_heading_turns_an_extra_circle():
     Start at psi0 = 0.5 + 2 pi, k2 = -10, output feedback, 20 s.  The independent
     implementation *without* the wrap (the paper as printed) drives psi - psi_d to 0:
     the ship turns through ~-2 pi.  With the wrap it settles at psi - psi_d = 2 pi (no
-    turn), and agrees with shiptrack.simulate (measured 4e-9; bound 1e-5).
+    turn), and agrees with shiptrack.sim.continuous (measured 4e-9; bound 1e-5).
     """
     v = monohull_32m_ocr()
     eta0 = (5.0, 5.0, 0.5 + 2 * math.pi)

@@ -1,7 +1,7 @@
 """Lyapunov function (13), its derivative (14) with control law (16), and appendix A.
 
 The closed-loop vector field is assembled here from the plant (eq 1, physical Coriolis,
-``shiptrack.model``), the control law (16) (``control_law.control_law``) and the
+``shiptrack.model.dynamics``), the control law (16) (``control_law.control_law``) and the
 full-state filter (12) written in ``theta = Atan(f)`` form by hand
 (``theta' = cos^2(theta) (Atan e - theta) + k2 s``).  ``V'`` is then differentiated
 numerically along that field and compared with the closed-form
@@ -15,14 +15,14 @@ import pytest
 from numpy.testing import assert_allclose
 from scipy.integrate import quad
 
-from shiptrack import control_law as law
-from shiptrack import model
-from shiptrack.controller import AtanTracking
-from shiptrack.disturbance import RandomHeldForce
-from shiptrack.reference import paper_reference
-from shiptrack.scenario import Scenario
-from shiptrack.simulate import SimulationOptions, simulate_reference
-from shiptrack.vessel import monohull_32m, monohull_32m_ocr
+from shiptrack.control import control_law as law
+from shiptrack.control.controller import AtanTracking
+from shiptrack.io.scenario import Scenario
+from shiptrack.model import dynamics as model
+from shiptrack.model.vessel import monohull_32m, monohull_32m_ocr
+from shiptrack.sim.continuous import SimulationOptions, simulate_reference
+from shiptrack.world.disturbance import RandomHeldForce
+from shiptrack.world.reference import paper_reference
 
 REF = paper_reference()
 VESSELS = {"monohull-32m": monohull_32m(), "monohull-32m-ocr": monohull_32m_ocr()}

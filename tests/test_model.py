@@ -16,8 +16,8 @@ import pytest
 from numpy.testing import assert_allclose
 from scipy.integrate import solve_ivp
 
-from shiptrack import model
-from shiptrack.vessel import Vessel, monohull_32m, monohull_32m_ocr
+from shiptrack.model import dynamics as model
+from shiptrack.model.vessel import Vessel, monohull_32m, monohull_32m_ocr
 
 RNG_SEED = 20240611
 N_SAMPLES = 200
@@ -68,7 +68,7 @@ def _christoffel_matrix_fd(M, psi: float, a) -> np.ndarray:
     Christoffel symbols of the first kind,
     ``Gamma_kij = 1/2 (dM_kj/dq_i + dM_ki/dq_j - dM_ij/dq_k)``, with only ``q_3 = psi``
     entering ``M_eta``; ``C_kj = sum_i Gamma_kij a_i``.  The derivative is a finite
-    difference, so this is independent of ``shiptrack.model.mass_earth_derivative``.
+    difference, so this is independent of ``shiptrack.model.dynamics.mass_earth_derivative``.
     """
     dM = np.zeros((3, 3, 3))  # dM[i, k, j] = d M_kj / d q_i
     dM[2] = _dM_dpsi_fd(M, psi)

@@ -7,14 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from shiptrack import vessel_library as lib
-from shiptrack.controller import AtanTracking
-from shiptrack.model_error import random_plant, scale_plant
-from shiptrack.plant import Plant
-from shiptrack.reference import paper_reference
-from shiptrack.sampled import SampledController
-from shiptrack.sampled_loop import LoopOptions, simulate_sampled
-from shiptrack.vessel import monohull_32m
+from shiptrack.control.controller import AtanTracking
+from shiptrack.control.sampled import SampledController
+from shiptrack.model import vessel_library as lib
+from shiptrack.model.model_error import random_plant, scale_plant
+from shiptrack.model.plant import Plant
+from shiptrack.model.vessel import monohull_32m
+from shiptrack.sim.sampled_loop import LoopOptions, simulate_sampled
+from shiptrack.world.reference import paper_reference
 
 
 def test_scale_plant_per_entry_and_diagonal_factors():

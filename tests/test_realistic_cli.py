@@ -128,7 +128,7 @@ def _bad_values(key):
 
 
 def _every_new_key():
-    from shiptrack.schema import KEYS
+    from shiptrack.io.schema import KEYS
 
     new = [k for k in KEYS.values() if k.sampled or k.name in ("simulation.loop",
                                                                "simulation.engine")]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import re
 
 from shiptrack.cli import main
-from shiptrack.robustness import Case, run_case
+from shiptrack.studies.robustness import Case, run_case
 
 
 def test_quick_sweep_writes_markdown_tables(tmp_path, capsys):

@@ -8,11 +8,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from shiptrack import control_law as law
-from shiptrack.controller import AtanTracking
-from shiptrack.reference import Line, Sinusoid, paper_reference
-from shiptrack.result import Status
-from shiptrack.sampled import (
+from shiptrack.control import control_law as law
+from shiptrack.control.controller import AtanTracking
+from shiptrack.control.sampled import (
     ControllerStatus,
     Measurement,
     SampledController,
@@ -21,11 +19,14 @@ from shiptrack.sampled import (
     phi_functions,
     sampled_command,
 )
-from shiptrack.sampled_loop import LoopOptions, simulate_sampled
-from shiptrack.scenario import Scenario
-from shiptrack.sensors import Compass, Gnss, SensorSuite
-from shiptrack.simulate import SimulationOptions, simulate
-from shiptrack.vessel import monohull_32m, monohull_32m_ocr
+from shiptrack.io.scenario import Scenario
+from shiptrack.model.vessel import monohull_32m, monohull_32m_ocr
+from shiptrack.sim.continuous import SimulationOptions
+from shiptrack.sim.engine import simulate
+from shiptrack.sim.result import Status
+from shiptrack.sim.sampled_loop import LoopOptions, simulate_sampled
+from shiptrack.world.reference import Line, Sinusoid, paper_reference
+from shiptrack.world.sensors import Compass, Gnss, SensorSuite
 
 ETA0 = np.array([5.0, 5.0, 0.5])
 
@@ -163,7 +164,7 @@ def test_implicit_gain_limits():
     np.testing.assert_allclose(implicit_gain(v.M, 0.7, theta, -3e6, 1e-9), K, rtol=1e-3,
                                atol=1e-3 * 3e6)
     # k2 -> -inf: M_eta / h, the dead-beat gain (also at the singularity, no division by C_f)
-    from shiptrack.model import mass_earth
+    from shiptrack.model.dynamics import mass_earth
 
     np.testing.assert_allclose(implicit_gain(v.M, 0.7, np.full(3, np.pi / 2), -3e6, 0.1),
                                mass_earth(v.M, 0.7) / 0.1, rtol=1e-12)
@@ -302,7 +303,7 @@ def _gap(res, cont):
 
 
 def test_sampled_loop_converges_to_the_continuous_loop_with_first_order():
-    """Max deviation from shiptrack.simulate (output feedback, theta form) vs the period.
+    """Max deviation from shiptrack.sim.continuous (output feedback, theta form) vs the period.
 
     Zero-order hold and the frozen-C_f filter step are both first order, so the
     fitted slope of log(error) against log(h) should be 1.

@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from shiptrack.controller import AtanTracking
-from shiptrack.reference import Line
-from shiptrack.sampled import SampledController
-from shiptrack.sampled_loop import LoopOptions, simulate_sampled
-from shiptrack.sensors import Compass, Gnss, SensorSuite, YawRateGyro, dropout_mask
-from shiptrack.vessel import monohull_32m
+from shiptrack.control.controller import AtanTracking
+from shiptrack.control.sampled import SampledController
+from shiptrack.model.vessel import monohull_32m
+from shiptrack.sim.sampled_loop import LoopOptions, simulate_sampled
+from shiptrack.world.reference import Line
+from shiptrack.world.sensors import Compass, Gnss, SensorSuite, YawRateGyro, dropout_mask
 
 N_SIGMA = 4.5  # two-sided bounds: a false failure has probability ~7e-6 per check
 

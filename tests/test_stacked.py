@@ -7,10 +7,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shiptrack import control_law as law
 from shiptrack import load_scenario
-from shiptrack import model as m
-from shiptrack.simulate import _ClosedLoop, complex_step_jacobian
+from shiptrack.control import control_law as law
+from shiptrack.model import dynamics as m
+from shiptrack.sim.continuous import _ClosedLoop, complex_step_jacobian
 
 rng = np.random.default_rng(7)
 N = 6

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from shiptrack import Status, load_scenario
-from shiptrack.reference import Sinusoid
-from shiptrack.simulate import simulate_reference
+from shiptrack.sim.continuous import simulate_reference
+from shiptrack.world.reference import Sinusoid
 
 
 def test_divergence_ends_with_diverged_status():

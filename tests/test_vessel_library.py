@@ -7,19 +7,19 @@ import math
 import numpy as np
 import pytest
 
-from shiptrack import vessel_library as lib
-from shiptrack.controller import AtanTracking
-from shiptrack.model import (
+from shiptrack.control.controller import AtanTracking
+from shiptrack.io.scenario import Scenario
+from shiptrack.model import vessel_library as lib
+from shiptrack.model.dynamics import (
     coriolis_earth_christoffel,
     coriolis_earth_eq3,
     damping_earth,
     mass_earth,
     mass_earth_derivative,
 )
-from shiptrack.reference import Sinusoid
-from shiptrack.scenario import Scenario
-from shiptrack.simulate import SimulationOptions, simulate_reference
-from shiptrack.vessel import monohull_32m, monohull_32m_ocr
+from shiptrack.model.vessel import monohull_32m, monohull_32m_ocr
+from shiptrack.sim.continuous import SimulationOptions, simulate_reference
+from shiptrack.world.reference import Sinusoid
 
 NAMES = ["cybership2", "monohull-32m", "monohull-32m-ocr", "pettersen-nijmeijer-model-ship",
          "supply-vessel"]

@@ -1,27 +1,56 @@
 """shiptrack: output-feedback trajectory tracking of surface ships.
 
-The public API is what this module re-exports.  The equations of the founding
-paper live one per function in :mod:`shiptrack.model` (eqs 1-3) and
-:mod:`shiptrack.control_law` (eqs 10-25); see ``docs/paper-errata.md``.
+The public API is what this module re-exports.  The code is laid out by role,
+each floor importing only the floors below it (``docs/architecture.md``):
+
+=============================  ==================================================
+``shiptrack.model``            the ship: eqs (1)-(3) in :mod:`shiptrack.model.dynamics`,
+                               vessels, the true plant, model error
+``shiptrack.world``            references, disturbances, current, wind, waves,
+                               sensors, thrusters
+``shiptrack.control``          the blocks a user swaps: the atan law (10)-(25) in
+                               :mod:`shiptrack.control.control_law`, its sampled form
+``shiptrack.sim``              loops and engines (:mod:`shiptrack.sim.engine` chooses)
+``shiptrack.io``               scenarios, schema, outputs, figures
+``shiptrack.studies``          robustness sweeps, the benchmark
+=============================  ==================================================
+
+The protocols of the roles are in :mod:`shiptrack.blocks`; see
+``docs/paper-errata.md`` for the corrections to the printed paper.
 """
 
-from shiptrack.controller import AtanTracking
-from shiptrack.disturbance import NoDisturbance, RandomHeldForce
-from shiptrack.reference import Line, Sinusoid, paper_reference
-from shiptrack.report import summarize
-from shiptrack.result import SimulationResult, Status
-from shiptrack.scenario import Scenario, builtin_names, load_scenario, scenario_from_dict
-from shiptrack.schema import ScenarioError
-from shiptrack.simulate import SimulationOptions, simulate
-from shiptrack.vessel import Vessel, monohull_32m, monohull_32m_ocr, preset
+from shiptrack.blocks import Controller, Observer
+from shiptrack.control.controller import AtanTracking
+from shiptrack.control.sampled import Measurement, SampledController
+from shiptrack.io.report import summarize
+from shiptrack.io.scenario import Scenario, builtin_names, load_scenario, scenario_from_dict
+from shiptrack.io.schema import ScenarioError
+from shiptrack.model import vessel_library
+from shiptrack.model.plant import Plant
+from shiptrack.model.vessel import Vessel, monohull_32m, monohull_32m_ocr, preset
+from shiptrack.seeds import derive_seeds
+from shiptrack.sim.continuous import SimulationOptions
+from shiptrack.sim.engine import simulate
+from shiptrack.sim.result import SimulationResult, Status
+from shiptrack.sim.sampled_loop import LoopOptions, SampledResult, simulate_sampled
+from shiptrack.world.disturbance import NoDisturbance, RandomHeldForce
+from shiptrack.world.reference import Line, Sinusoid, paper_reference
 
 __version__ = "0.1.0"
 
 __all__ = [
     "AtanTracking",
+    "BatchResult",
+    "Controller",
     "Line",
+    "LoopOptions",
+    "Measurement",
     "NoDisturbance",
+    "Observer",
+    "Plant",
     "RandomHeldForce",
+    "SampledController",
+    "SampledResult",
     "Scenario",
     "ScenarioError",
     "SimulationOptions",
@@ -30,12 +59,28 @@ __all__ = [
     "Status",
     "Vessel",
     "builtin_names",
+    "derive_seeds",
     "load_scenario",
     "monohull_32m",
     "monohull_32m_ocr",
+    "monte_carlo",
     "paper_reference",
     "preset",
     "scenario_from_dict",
     "simulate",
+    "simulate_batch",
+    "simulate_sampled",
     "summarize",
+    "vessel_library",
 ]
+
+_COMPILED = {"simulate_batch", "monte_carlo", "BatchResult"}
+
+
+def __getattr__(name: str):
+    # The batch engine imports numba (about 0.3-0.5 s): only on first use.
+    if name in _COMPILED:
+        from shiptrack.sim.compiled import batch
+
+        return getattr(batch, name)
+    raise AttributeError(f"module 'shiptrack' has no attribute {name!r}")

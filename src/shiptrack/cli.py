@@ -64,7 +64,7 @@ def _engine_line(scenario, result) -> str:
         return "compiled Radau IIA (fast path)"
     line = f"reference (scipy {method})"
     if scenario.options.engine == "auto":
-        from shiptrack.fast import available, unsupported
+        from shiptrack.sim.compiled import available, unsupported
 
         why = unsupported(scenario)
         if why is not None:
@@ -72,7 +72,7 @@ def _engine_line(scenario, result) -> str:
         elif not available():
             line += "; numba is not installed, so the fast path is off"
         else:
-            from shiptrack.fast.policy import compiling
+            from shiptrack.sim.compiled.policy import compiling
 
             line += "; the fast path is not compiled yet" + (
                 " (an earlier run is compiling it in the background)" if compiling() else "")
@@ -80,16 +80,16 @@ def _engine_line(scenario, result) -> str:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from shiptrack.scenario import load_scenario
+    from shiptrack.io.scenario import load_scenario
 
     start = time.perf_counter()
     scenario = load_scenario(args.scenario, args.overrides)
     out = args.out if args.out is not None else Path("out") / (scenario.name or "run")
     if out.exists() and not out.is_dir():
-        from shiptrack.schema import ScenarioError
+        from shiptrack.io.schema import ScenarioError
 
         raise ScenarioError("--out", f"{out} exists and is not a directory")
-    from shiptrack.figure_worker import FigureWorker
+    from shiptrack.io.figure_worker import FigureWorker
 
     # The helper imports matplotlib on another core while this process simulates.
     worker = None if args.no_figures else FigureWorker.start()
@@ -101,10 +101,10 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _run_with(args: argparse.Namespace, start: float, scenario, out: Path, worker) -> int:
-    from shiptrack.simulate import simulate
+    from shiptrack.sim.engine import simulate
 
     result = simulate(scenario)
-    from shiptrack.output import write_run
+    from shiptrack.io.output import write_run
 
     summary = write_run(result, out, figures=not args.no_figures, worker=worker)
     total = time.perf_counter() - start
@@ -126,7 +126,7 @@ def _run_with(args: argparse.Namespace, start: float, scenario, out: Path, worke
     print(f"  wrote {out}/ (timeseries.csv, summary.json"
           f"{', figures' if not args.no_figures else ''}) in {total:.2f} s")
     if scenario.sampled is None and scenario.options.engine == "auto":
-        from shiptrack.fast.policy import compile_if_missing
+        from shiptrack.sim.compiled.policy import compile_if_missing
 
         # After the outputs, so that this run does not share the CPU with the compiler.
         if compile_if_missing(scenario):
@@ -138,24 +138,24 @@ def _run_with(args: argparse.Namespace, start: float, scenario, out: Path, worke
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``shiptrack`` command; returns the exit code."""
     args = _build_parser().parse_args(argv)
-    from shiptrack.schema import ScenarioError
+    from shiptrack.io.schema import ScenarioError
 
     try:
         if args.command == "run":
             return _run(args)
-        from shiptrack.scenario import builtin_names, builtin_text, load_scenario
+        from shiptrack.io.scenario import builtin_names, builtin_text, load_scenario
 
         if args.command == "compile":
-            from shiptrack.fast.compile import main as compile_main
+            from shiptrack.sim.compiled.compile import main as compile_main
 
             return compile_main([])
         if args.command == "bench":
-            from shiptrack.bench import run_bench
+            from shiptrack.studies.bench import run_bench
 
             run_bench(quick=args.quick, out=args.out)
             return EXIT_OK
         if args.command == "robustness":
-            from shiptrack.robustness import main_robustness
+            from shiptrack.studies.robustness import main_robustness
 
             if args.workers is not None and args.workers < 1:
                 raise ScenarioError("--workers", f"must be >= 1, got {args.workers}")

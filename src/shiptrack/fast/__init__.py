@@ -1,81 +1,54 @@
-"""Compiled fast path for the closed loop: single runs and parallel batches.
+"""Alias of :mod:`shiptrack.sim.compiled`, kept while code moves (issue 8).
 
-The reference simulator :func:`shiptrack.simulate` is readable numpy/scipy.
-This package computes the same closed loop (paper eqs 1, 12, 16 with the
-corrections of ``docs/paper-errata.md``, in the well-conditioned ``theta``
-filter form) with ``numba``-compiled kernels and a compiled Radau IIA
-integrator whose inner loop never returns to Python, and runs many
-simulations in parallel over the machine's cores.
-
-Public functions
-----------------
-:func:`simulate_fast`
-    One scenario, returns a :class:`~shiptrack.result.SimulationResult`.
-:func:`simulate_auto`
-    :func:`simulate_fast` when the kernels are compiled, else the reference
-    simulator (``shiptrack run`` then compiles them in a detached process).
-    This is ``simulation.engine = "auto"``, the default (see
-    :mod:`shiptrack.fast.policy`).
-:func:`simulate_batch`
-    Many scenarios in one call, in parallel; returns a :class:`BatchResult`.
-:func:`monte_carlo`
-    Scenarios in the style of the paper's Figure 2 with seeded random initial
-    poses and disturbances (:func:`derive_seeds` gives the per-run seeds).
-:func:`available`
-    Whether numba can be imported (the fast path needs it).
-
-numba is imported on first use only, so ``import shiptrack.fast`` is cheap
-and works without numba; the kernels are compiled once and cached on disk
-(``cache=True``), never per run.
+``import shiptrack.fast``, ``from shiptrack.fast import simulate_batch`` and
+``import shiptrack.fast.kernels`` give the very module objects of
+:mod:`shiptrack.sim.compiled` (not copies), so numba compiles and caches each
+kernel once.  New code should import :mod:`shiptrack.sim.compiled` or the names
+re-exported by :mod:`shiptrack`.  Nothing inside shiptrack imports this alias.
 """
 
 from __future__ import annotations
 
+import importlib
+import importlib.abc
 import importlib.util
-from typing import TYPE_CHECKING, Any
+import sys
+from typing import Any
 
-from shiptrack.fast.policy import simulate_auto, unsupported
-from shiptrack.fast.seeds import derive_seeds
+from shiptrack.seeds import derive_seeds
+from shiptrack.sim import compiled as _compiled
+from shiptrack.sim.compiled import available, unsupported
+from shiptrack.sim.engine import simulate_auto
 
-if TYPE_CHECKING:
-    from shiptrack.fast.api import is_compiled, simulate_fast, warm_up
-    from shiptrack.fast.batch import BatchResult, monte_carlo, simulate_batch
+__all__ = [*_compiled.__all__, "simulate_auto"]
 
-__all__ = [
-    "available",
-    "simulate_fast",
-    "simulate_auto",
-    "unsupported",
-    "is_compiled",
-    "simulate_batch",
-    "monte_carlo",
-    "BatchResult",
-    "derive_seeds",
-    "warm_up",
-]
-
-_LAZY = {
-    "simulate_fast": "shiptrack.fast.api",
-    "is_compiled": "shiptrack.fast.api",
-    "warm_up": "shiptrack.fast.api",
-    "simulate_batch": "shiptrack.fast.batch",
-    "monte_carlo": "shiptrack.fast.batch",
-    "BatchResult": "shiptrack.fast.batch",
-}
+_TARGETS = {"api", "batch", "compile", "kernels", "params", "policy", "seeds"}
 
 
-def available() -> bool:
-    """True when numba is installed, so that the fast path can run."""
-    return importlib.util.find_spec("numba") is not None
+class _AliasFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
+    """Resolves ``shiptrack.fast.NAME`` to the module that now holds it."""
+
+    def find_spec(self, fullname: str, path: Any = None, target: Any = None):
+        prefix, _, name = fullname.rpartition(".")
+        if prefix == __name__ and name in _TARGETS:
+            return importlib.util.spec_from_loader(fullname, self)
+        return None
+
+    def create_module(self, spec):
+        name = spec.name.rpartition(".")[2]
+        target = "shiptrack.seeds" if name == "seeds" else f"shiptrack.sim.compiled.{name}"
+        return importlib.import_module(target)
+
+    def exec_module(self, module) -> None:  # the target module is already executed
+        return None
+
+
+if not any(isinstance(f, _AliasFinder) for f in sys.meta_path):
+    sys.meta_path.insert(0, _AliasFinder())
 
 
 def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        if not available():
-            raise ImportError(
-                "shiptrack.fast needs numba (pip install numba); "
-                "use shiptrack.simulate for the reference simulator"
-            )
-        module = importlib.import_module(_LAZY[name])
-        return getattr(module, name)
-    raise AttributeError(f"module 'shiptrack.fast' has no attribute {name!r}")
+    return getattr(_compiled, name)
+
+
+_ = (available, derive_seeds, unsupported)

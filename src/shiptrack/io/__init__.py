@@ -1,0 +1,1 @@
+"""Files in and out: scenarios, the key schema, outputs, reports and figures (floor 5)."""

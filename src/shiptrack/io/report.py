@@ -1,0 +1,107 @@
+"""Figures of merit of a run: settling times, errors and control effort.
+
+Every number is labelled with its unit in its key (``x_m``, ``psi_rad``,
+``tau_r_Nm``), so a ``summary.json`` can be read without the docs.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from shiptrack.sim.result import SimulationResult
+
+__all__ = ["settling_time", "summarize"]
+
+_ERR = ("x_m", "y_m", "psi_rad")
+_TAU = ("tau_u_N", "tau_v_N", "tau_r_Nm")
+
+
+def settling_time(t: np.ndarray, error: np.ndarray, band: float) -> float | None:
+    """First time after which ``|error| <= band`` for the rest of the samples.
+
+    Returns ``None`` when the last sample is outside the band (never settled).
+    """
+    outside = np.flatnonzero(np.abs(error) > band)
+    if outside.size == 0:
+        return float(t[0])
+    if outside[-1] == t.size - 1:
+        return None
+    return float(t[outside[-1] + 1])
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def _axes(values: np.ndarray, names: tuple[str, ...]) -> dict[str, float | None]:
+    return {name: _finite(v) for name, v in zip(names, values, strict=True)}
+
+
+def summarize(result: SimulationResult) -> dict[str, Any]:
+    """Summary of a run as plain JSON-ready data.
+
+    Keys: ``status``, ``message``, ``t_end_s``, ``settling_time_s`` (per axis,
+    ``None`` if never settled), ``final_error``, ``peak_error``,
+    ``peak_error_after_transient`` (``t >= report.transient``), ``peak_control``,
+    ``rms_control``, ``wall_time_s``, ``solver`` and ``scenario``.
+    """
+    sc = result.scenario
+    rep = sc.report if sc is not None else None
+    bands = (
+        (rep.settle_position, rep.settle_position, rep.settle_heading)
+        if rep is not None else (0.05, 0.05, 0.01)
+    )
+    transient = rep.transient if rep is not None else 0.0
+    t, e, tau = result.t, result.e, result.tau
+    late = t >= transient
+    with np.errstate(all="ignore"):
+        out: dict[str, Any] = {
+            "status": result.status.value,
+            "success": result.success,
+            "message": result.message,
+            "t_end_s": float(t[-1]),
+            "settling_band": {"x_m": bands[0], "y_m": bands[1], "psi_rad": bands[2]},
+            "settling_time_s": {
+                name: settling_time(t, e[:, j], bands[j])
+                for j, name in enumerate(("x", "y", "psi"))
+            },
+            "final_error": _axes(e[-1], _ERR),
+            "peak_error": _axes(np.abs(e).max(axis=0), _ERR),
+            "transient_s": transient,
+            "peak_error_after_transient": (
+                _axes(np.abs(e[late]).max(axis=0), _ERR) if late.any() else None
+            ),
+            "peak_control": _axes(np.abs(tau).max(axis=0), _TAU),
+            "rms_control": _axes(np.sqrt(np.mean(tau**2, axis=0)), _TAU),
+            "rms_error_after_transient": (
+                _axes(np.sqrt(np.mean(e[late] ** 2, axis=0)), _ERR) if late.any() else None
+            ),
+            "wall_time_s": result.wall_time,
+            "solver": {k: _plain(v) for k, v in result.stats.items()},
+        }
+    out["loop"] = "sampled" if hasattr(result, "tau_command") else "continuous"
+    out["units"] = dict(result.units)
+    if sc is not None:
+        out["vessel"] = {"name": sc.vessel.name, "source": sc.vessel.source}
+        out["scenario"] = {k: _jsonable(v) for k, v in sc.config.items()}
+    return out
+
+
+def _plain(value: Any) -> Any:
+    """numpy scalars and arrays as plain Python numbers and lists, inf/nan as None."""
+    if isinstance(value, np.ndarray):
+        return [_plain(v) for v in value.tolist()]
+    if hasattr(value, "item"):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    return value

@@ -1,0 +1,300 @@
+"""The scenario file's keys: names, types, defaults, units and checks.
+
+This table is the single source of truth for what a scenario TOML may hold.
+:mod:`shiptrack.io.scenario` validates against it and ``docs/scenarios.md``
+documents every key in it (a test checks that the two agree).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = ["Key", "KEYS", "ScenarioError", "check_value"]
+
+
+class ScenarioError(ValueError):
+    """Bad scenario input.  ``str(err)`` is one line naming the key or file."""
+
+    def __init__(self, where: str, problem: str) -> None:
+        self.where = where
+        self.problem = problem
+        super().__init__(f"{where}: {problem}")
+
+
+@dataclass(frozen=True)
+class Key:
+    """One scenario key.
+
+    ``kind`` is one of ``float``, ``int``, ``str``, ``vec3`` (3 numbers),
+    ``vec3s`` (a number or 3 numbers), ``mat3`` (3 numbers or a 3x3 nested list),
+    ``bool``.  ``low`` and ``high`` bound every number; ``strict`` makes ``low``
+    exclusive; ``allow_inf`` admits ``inf`` (e.g. "no actuator limit").
+    ``sampled`` marks keys that only the sampled-data loop uses.
+    """
+
+    name: str
+    kind: str
+    default: Any
+    unit: str
+    doc: str
+    low: float | None = None
+    high: float | None = None
+    strict: bool = False
+    choices: tuple[str, ...] | None = None
+    allow_inf: bool = False
+    sampled: bool = False
+
+    def valid(self) -> str:
+        """A phrase saying what values are valid, for error messages."""
+        if self.choices:
+            return "one of " + ", ".join(f'"{c}"' for c in self.choices)
+        what = {
+            "float": "a number",
+            "int": "an integer",
+            "str": "a string",
+            "vec3": "a list of 3 numbers",
+            "vec3s": "a number or a list of 3 numbers",
+            "mat3": "a list of 3 numbers or a 3x3 nested list",
+            "bool": "true or false",
+        }[self.kind]
+        if self.low is not None:
+            what += f" {'>' if self.strict else '>='} {self.low:g}"
+        if self.high is not None:
+            what += f" and <= {self.high:g}"
+        if self.kind not in ("str", "bool"):
+            what += " (inf allowed)" if self.allow_inf else " (finite)"
+        return what + (f", in {self.unit}" if self.unit else "")
+
+
+def _k(name, kind, default, unit, doc, **kw) -> Key:
+    return Key(name, kind, default, unit, doc, **kw)
+
+
+REFERENCE_TYPES = ("paper", "sinusoid", "line")
+VESSEL_NAMES = (
+    "monohull-32m", "monohull-32m-ocr", "cybership2", "pettersen-nijmeijer-model-ship",
+    "supply-vessel",
+)
+
+
+def _s(name, kind, default, unit, doc, **kw) -> Key:
+    """A key of the sampled-data loop only (issue 3: sensors, actuators, sea)."""
+    return Key(name, kind, default, unit, doc, sampled=True, **kw)
+
+
+_SENSOR_KEYS = [
+    key
+    for sensor, unit, what in (
+        ("gnss", "m", "GNSS position"), ("compass", "rad", "Compass heading")
+    )
+    for key in (
+        _s(f"{sensor}.rate", "float", 10.0, "Hz", f"{what} sample rate.", low=0.0, strict=True,
+           high=1e4),
+        _s(f"{sensor}.latency", "float", 0.0, "s", f"{what} delay.", low=0.0, high=60.0),
+        _s(f"{sensor}.noise_std", "float", 0.0, unit, f"{what} white-noise std.", low=0.0),
+        _s(f"{sensor}.bias", "float", 0.0, unit, f"{what} constant bias."),
+        _s(f"{sensor}.random_walk", "float", 0.0, f"{unit}/sqrt(s)",
+           f"{what} bias random-walk intensity.", low=0.0),
+        _s(f"{sensor}.dropout", "float", 0.0, "", f"{what} probability of a missing sample.",
+           low=0.0, high=0.99),
+        _s(f"{sensor}.seed", "int", 0, "", f"{what} noise and dropout seed.", low=0),
+    )
+]
+
+KEYS: dict[str, Key] = {
+    k.name: k
+    for k in [
+        _k("meta.name", "str", "", "", "Scenario name, for labels."),
+        _k("meta.description", "str", "", "", "One-line description."),
+        _k("vessel.preset", "str", "monohull-32m", "",
+           "Vessel from the library (src/shiptrack/vessels/); `m` and `d`, when given, "
+           "replace its inertia and damping.", choices=VESSEL_NAMES),
+        _k("vessel.m", "mat3", None, "kg, kg, kg m^2",
+           "Inertia incl. added mass: [m11, m22, m33] or a symmetric 3x3 matrix.",
+           low=0.0, strict=True),
+        _k("vessel.d", "mat3", None, "kg/s, kg/s, kg m^2/s",
+           "Linear damping: [d11, d22, d33] or a 3x3 matrix.", low=0.0, strict=True),
+        _k("reference.type", "str", "paper", "",
+           '"paper": [10 sin 0.3t, 10 cos 0.3t, 0.5 sin 0.3t]; "sinusoid": '
+           "offset + amplitude sin(omega t + phase) per axis; "
+           '"line": start + velocity t.', choices=REFERENCE_TYPES),
+        _k("reference.amplitude", "vec3s", 0.0, "m, m, rad", "Sinusoid amplitude."),
+        _k("reference.omega", "vec3s", 0.0, "rad/s", "Sinusoid angular frequency."),
+        _k("reference.phase", "vec3s", 0.0, "rad", "Sinusoid phase."),
+        _k("reference.offset", "vec3s", 0.0, "m, m, rad", "Sinusoid offset."),
+        _k("reference.start", "vec3", [0.0, 0.0, 0.0], "m, m, rad", "Line pose at t = 0."),
+        _k("reference.velocity", "vec3", [0.0, 0.0, 0.0], "m/s, m/s, rad/s",
+           "Line velocity, earth frame."),
+        _k("controller.k2", "float", -3e6, "1/s (scalar gain of eq 17)",
+           "Gain, k = C_f^-1 k2. Must be < 0 to converge; >= 0 is accepted to "
+           "show the paper's sign erratum."),
+        _k("controller.feedback", "str", "output", "",
+           '"output": filter (24)-(25), position and heading only; '
+           '"full-state": filter (12) with the true velocity.',
+           choices=("output", "full-state")),
+        _k("initial.eta", "vec3", [5.0, 5.0, 0.5], "m, m, rad", "Initial pose [x, y, psi]."),
+        _k("initial.nu", "vec3", [0.0, 0.0, 0.0], "m/s, m/s, rad/s",
+           "Initial body velocity [u, v, r]."),
+        _k("disturbance.magnitude", "vec3s", 0.0, "N, N, N m",
+           "Bound of the uniform random body-frame force per axis; 0 means none.",
+           low=0.0),
+        _k("disturbance.hold", "float", 0.1, "s", "Hold time of each random draw.",
+           low=0.0, strict=True),
+        _k("disturbance.seed", "int", 0, "", "Seed of the disturbance stream.", low=0),
+        _k("simulation.t_final", "float", 60.0, "s", "End time.", low=0.0, strict=True,
+           high=1e6),
+        _k("simulation.rtol", "float", 1e-8, "", "Relative tolerance.",
+           low=1e-14, high=0.1),
+        _k("simulation.atol", "float", 1e-10, "", "Absolute tolerance.",
+           low=0.0, strict=True, high=1.0),
+        _k("simulation.output_dt", "float", 0.01, "s",
+           "Spacing of output samples; the output always holds 0 and t_final.",
+           low=0.0, strict=True),
+        _k("simulation.method", "str", "BDF", "",
+           "solve_ivp method of the reference engine.",
+           choices=("LSODA", "BDF", "Radau", "RK45", "DOP853")),
+        _k("simulation.filter_form", "str", "auto", "",
+           'Filter realisation: "xi" (literal eq 25), "theta" (well-conditioned '
+           'theta = Atan f), or "auto" (xi for output feedback with |k2| <= 100).',
+           choices=("auto", "theta", "xi")),
+        _k("simulation.engine", "str", "auto", "",
+           '"reference": the readable scipy simulator; "fast": the compiled Radau IIA path '
+           '(numba; compiling takes about 12 s once, docs/performance.md); "auto": fast when '
+           "it is compiled and covers the scenario, else reference (shiptrack run then "
+           "compiles in the background for the next run). The method and the xi filter "
+           "form are reference options: auto runs the reference for method other than BDF "
+           'or filter_form = "xi"; "fast" rejects them. The summary records which ran.',
+           choices=("reference", "fast", "auto")),
+        _k("simulation.divergence_bound", "float", 1e4, "m",
+           "End the run as diverged past this position error.", low=0.0, strict=True),
+        _k("simulation.max_step", "float", math.inf, "s",
+           "Largest integrator step (inf: none).", low=0.0, strict=True, allow_inf=True),
+        _k("simulation.loop", "str", "continuous", "",
+           '"continuous": the paper\'s continuous-time loop; "sampled": a computer at '
+           "controller.rate with sensors, actuators, sea state and model error.",
+           choices=("continuous", "sampled")),
+        _s("controller.rate", "float", 10.0, "Hz", "Sample and command-hold rate.",
+           low=0.0, strict=True, high=1e4),
+        _s("controller.gain_form", "str", "implicit", "",
+           'High-gain term of the held command: "implicit" (backward-Euler emulation, '
+           'stable at any k2) or "explicit" (the literal law (16)).',
+           choices=("implicit", "explicit")),
+        _s("controller.dropout_policy", "str", "predict", "",
+           'Missing sample: "predict" with the virtual velocity alpha, or "hold" the last.',
+           choices=("predict", "hold")),
+        _s("controller.singular_policy", "str", "clip", "",
+           'When |theta_i| reaches pi/2 - singular_margin: "clip" (project and count) or '
+           '"stop" (end as filter_singular).', choices=("clip", "stop")),
+        _s("controller.singular_margin", "float", 1e-3, "rad",
+           "Distance kept from the filter singularity.", low=0.0, strict=True, high=0.5),
+        *_SENSOR_KEYS,
+        _s("actuators.limit", "vec3s", math.inf, "N, N, N m",
+           "Saturation per axis (inf: none).", low=0.0, strict=True, allow_inf=True),
+        _s("actuators.rate_limit", "vec3s", math.inf, "N/s, N/s, N m/s",
+           "Rate limit per axis (inf: none).", low=0.0, strict=True, allow_inf=True),
+        _s("actuators.time_constant", "vec3s", 0.0, "s",
+           "First-order thruster lag per axis (0: none).", low=0.0, high=1e3),
+        _s("current.type", "str", "none", "",
+           '"none", "constant", or "gauss-markov" (first-order Gauss-Markov speed).',
+           choices=("none", "constant", "gauss-markov")),
+        _s("current.speed", "float", 0.0, "m/s", "Current (mean) speed.", low=0.0, high=10.0),
+        _s("current.direction", "float", 0.0, "rad",
+           "Direction the current flows towards, from north (x)."),
+        _s("current.speed_std", "float", 0.05, "m/s", "Gauss-Markov speed std.", low=0.0),
+        _s("current.time_constant", "float", 300.0, "s", "Gauss-Markov time constant.",
+           low=0.0, strict=True),
+        _s("current.seed", "int", 0, "", "Gauss-Markov seed.", low=0),
+        _s("wind.mean_speed", "float", 0.0, "m/s",
+           "1-hour mean wind speed at 10 m (0: no wind).", low=0.0, high=80.0),
+        _s("wind.direction", "float", 0.0, "rad", "Direction the wind blows towards."),
+        _s("wind.gusts", "bool", True, "", "Add NPD (Froya) spectrum gusts."),
+        _s("wind.seed", "int", 0, "", "Gust phases seed.", low=0),
+        _s("waves.hs", "float", 0.0, "m", "Significant wave height (0: no waves).",
+           low=0.0, high=20.0),
+        _s("waves.tp", "float", 7.0, "s", "JONSWAP peak period.", low=0.0, strict=True,
+           high=30.0),
+        _s("waves.direction", "float", 0.0, "rad", "Direction the waves travel towards."),
+        _s("waves.gamma", "float", 0.0, "",
+           "JONSWAP peak enhancement (0: DNV-RP-C205 default from Hs and Tp).",
+           low=0.0, high=10.0),
+        _s("waves.seed", "int", 0, "", "Wave component phases seed.", low=0),
+        _s("model_error.m_scale", "vec3s", 1.0, "",
+           "Plant M = nominal M times this, per axis.", low=0.0, strict=True),
+        _s("model_error.d_scale", "vec3s", 1.0, "",
+           "Plant D = nominal D times this, per axis.", low=0.0, strict=True),
+        _s("model_error.rel_std", "float", 0.0, "",
+           "Extra seeded lognormal relative error on every M and D entry (0: none).",
+           low=0.0, high=0.5),
+        _s("model_error.seed", "int", 0, "", "Model-error seed.", low=0),
+        _k("report.settle_position", "float", 0.05, "m",
+           "Band for the x and y settling times.", low=0.0, strict=True),
+        _k("report.settle_heading", "float", 0.01, "rad",
+           "Band for the psi settling time.", low=0.0, strict=True),
+        _k("report.transient", "float", 20.0, "s",
+           "Peak errors after this time are reported as peak_error_after_transient.",
+           low=0.0),
+    ]
+}
+
+
+def _number(key: Key, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ScenarioError(key.name, f"expected {key.valid()}, got {value!r}")
+    if key.kind == "int":
+        if not isinstance(value, int):
+            raise ScenarioError(key.name, f"expected {key.valid()}, got {value!r}")
+    elif not math.isfinite(value) and not (key.allow_inf and value == math.inf):
+        raise ScenarioError(key.name, f"expected {key.valid()}, got {value!r}")
+    low_bad = key.low is not None and (value <= key.low if key.strict else value < key.low)
+    high_bad = key.high is not None and value > key.high
+    if low_bad or high_bad:
+        raise ScenarioError(key.name, f"expected {key.valid()}, got {value!r}")
+    return value
+
+
+def check_value(key: Key, value: Any) -> Any:
+    """Validate one value against its key; return it normalised (lists as lists)."""
+    if key.kind == "bool":
+        if not isinstance(value, bool):
+            raise ScenarioError(key.name, f"expected {key.valid()}, got {value!r}")
+        return value
+    if key.kind == "str":
+        if not isinstance(value, str):
+            raise ScenarioError(key.name, f"expected {key.valid()}, got {value!r}")
+        if key.choices and value not in key.choices:
+            raise ScenarioError(key.name, f"expected {key.valid()}, got {value!r}")
+        return value
+    if key.kind in ("float", "int"):
+        return _number(key, value)
+    if key.kind == "vec3s" and not isinstance(value, list):
+        return [float(_number(key, value))] * 3
+    if key.kind == "mat3" and isinstance(value, list) and value and all(
+        isinstance(row, list) for row in value
+    ):
+        if len(value) != 3 or any(len(row) != 3 for row in value):
+            raise ScenarioError(key.name, f"expected {key.valid()}, got {value!r}")
+        probe = Key(key.name, "float", None, key.unit, "")
+        return [[float(_number(probe, v)) for v in row] for row in value]
+    if not isinstance(value, list) or len(value) != 3:
+        raise ScenarioError(key.name, f"expected {key.valid()}, got {value!r}")
+    return [float(_number(key, v)) for v in value]
+
+
+def markdown_table() -> str:
+    """The key reference table of ``docs/scenarios.md`` (kept in sync by a test)."""
+    lines = ["| key | type | default | unit | valid | meaning |", "|---|---|---|---|---|---|"]
+    for key in KEYS.values():
+        if key.name == "controller.rate":
+            lines.append("| **sampled-data loop only** (`simulation.loop = \"sampled\"`) |"
+                         " | | | | |")
+        default = "(from preset)" if key.default is None else repr(key.default)
+        if isinstance(key.default, bool):
+            default = str(key.default).lower()
+        default = default.replace("'", '"')
+        lines.append(
+            f"| `{key.name}` | {key.kind} | `{default}` | {key.unit or '-'} | "
+            f"{key.valid()} | {key.doc} |"
+        )
+    return "\n".join(lines) + "\n"

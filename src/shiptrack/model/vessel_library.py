@@ -1,0 +1,284 @@
+"""Vessel library: ship models as data files with citations and units.
+
+Each vessel is a TOML file in ``shiptrack/vessels/`` (``available()`` lists
+them).  A file holds what its source publishes, in one of three forms:
+
+* ``"matrices"``: ``[model] M, D`` (3 diagonal entries or 3x3), SI;
+* ``"hydrodynamic-coefficients"``: ``[coefficients]`` in SNAME notation
+  (mass, ``Iz``, ``xg``, added-mass derivatives, linear and nonlinear damping
+  derivatives), turned into matrices as in Skjetne, Smogeli and Fossen (2004):
+  ``M = [[m - Xudot, 0, 0], [0, m - Yvdot, m xg - Yrdot], [0, m xg - Nvdot, Iz - Nrdot]]``,
+  ``D = -[[Xu, 0, 0], [0, Yv, Yr], [0, Nv, Nr]]`` plus
+  ``D_n(nu) = -[[X|u|u |u| + Xuuu u^2, 0, 0], [0, Y|v|v |v| + Y|r|v |r|, Y|v|r |v| + Y|r|r |r|],
+  [0, N|v|v |v| + N|r|v |r|, N|v|r |v| + N|r|r |r|]]``;
+* ``"bis"``: Fossen's non-dimensional Bis system, ``M = m S Mbis S``,
+  ``D = m sqrt(g/L) S Dbis S``, ``S = diag(1, 1, L)`` (MSS ``supply.m``).
+
+plus ``[dimensions]`` (a wave-load box), ``[wind]`` (wind-load coefficients),
+``[thrust]`` (limits, rate limits, lag) and ``[assumed]`` (which of those are
+assumptions rather than source data).  :func:`load` returns a
+:class:`VesselRecord`; ``record.vessel()`` is the controller's nominal
+:class:`~shiptrack.model.vessel.Vessel` and ``record.plant()`` the true
+:class:`~shiptrack.model.plant.Plant`.
+
+Where the paper's diagonal-M assumption fails
+---------------------------------------------
+CyberShip II and the supply vessel have a sway-yaw coupled ``M`` (``m23 !=
+0``) and a coupled, non-symmetric ``D``.  The paper writes ``M`` diagonal and
+uses it in ``C(nu)`` and eq (3).  The corrected model and controller in this
+package use ``M_eta = J M J^T`` and the Christoffel ``C_eta`` built from
+``dM_eta/dpsi = J (S M - M S) J^T`` (:mod:`shiptrack.model.dynamics`), which are exact
+for any symmetric positive-definite ``M``, so Properties 1, 2, 3 and 5 hold
+and the control law (16) applies unchanged.  Property 6 needs the symmetric
+part of ``D`` to be positive definite; CyberShip II's *linear* ``D`` is not,
+so its nominal model uses ``D(nu)`` at a stated operating point
+(``[nominal]``), and the plant keeps the full nonlinear damping.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from shiptrack.model.plant import Plant
+from shiptrack.model.vessel import Vessel
+from shiptrack.world.actuators import Actuators
+from shiptrack.world.environment import HullBox, WindCoefficients
+
+__all__ = ["VesselRecord", "available", "load", "load_file", "FORMS", "LibraryError"]
+
+Array = NDArray[np.float64]
+FORMS: tuple[str, ...] = ("matrices", "hydrodynamic-coefficients", "bis")
+
+
+class LibraryError(ValueError):
+    """A vessel file is missing a field or holds a bad value; the message names both."""
+
+
+def _get(data: dict, dotted: str, where: str) -> Any:
+    node: Any = data
+    for part in dotted.split("."):
+        if not isinstance(node, dict) or part not in node:
+            raise LibraryError(f"{where}: missing {dotted!r}")
+        node = node[part]
+    return node
+
+
+def _number(value: Any, key: str, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise LibraryError(f"{where}: {key} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _matrix(value: Any, key: str, where: str) -> Array:
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise LibraryError(f"{where}: {key} must be 3 numbers or a 3x3 list") from None
+    if arr.shape == (3,):
+        arr = np.diag(arr)
+    if arr.shape != (3, 3) or not np.all(np.isfinite(arr)):
+        raise LibraryError(f"{where}: {key} must be 3 numbers or a 3x3 list, got {value!r}")
+    return arr
+
+
+def _from_coefficients(c: dict, where: str) -> tuple[Array, Array, Array, Array]:
+    g = {k: _number(_get(c, k, where), k, where) for k in (
+        "mass", "Iz", "xg", "Xudot", "Yvdot", "Yrdot", "Nvdot", "Nrdot",
+        "Xu", "Yv", "Yr", "Nv", "Nr")}
+    nl = {k: _number(c.get(k, 0.0), k, where) for k in (
+        "Xuu", "Xuuu", "Yvv", "Yrv", "Yvr", "Yrr", "Nvv", "Nrv", "Nvr", "Nrr")}
+    m = g["mass"]
+    M = np.array([
+        [m - g["Xudot"], 0.0, 0.0],
+        [0.0, m - g["Yvdot"], m * g["xg"] - g["Yrdot"]],
+        [0.0, m * g["xg"] - g["Nvdot"], g["Iz"] - g["Nrdot"]],
+    ])
+    D = -np.array([[g["Xu"], 0, 0], [0, g["Yv"], g["Yr"]], [0, g["Nv"], g["Nr"]]], dtype=float)
+    D_abs = np.zeros((3, 3, 3))
+    D_sq = np.zeros((3, 3, 3))
+    D_abs[0][0, 0] = -nl["Xuu"]
+    D_sq[0][0, 0] = -nl["Xuuu"]
+    D_abs[1][1, 1], D_abs[1][1, 2] = -nl["Yvv"], -nl["Yvr"]
+    D_abs[1][2, 1], D_abs[1][2, 2] = -nl["Nvv"], -nl["Nvr"]
+    D_abs[2][1, 1], D_abs[2][1, 2] = -nl["Yrv"], -nl["Yrr"]
+    D_abs[2][2, 1], D_abs[2][2, 2] = -nl["Nrv"], -nl["Nrr"]
+    return M, D, D_abs, D_sq
+
+
+def _from_bis(b: dict, where: str) -> tuple[Array, Array]:
+    m = _number(_get(b, "mass", where), "bis.mass", where)
+    L = _number(_get(b, "length", where), "bis.length", where)
+    g = _number(_get(b, "g", where), "bis.g", where)
+    S = np.diag([1.0, 1.0, L])
+    Mbis = _matrix(_get(b, "Mbis", where), "bis.Mbis", where)
+    Dbis = _matrix(_get(b, "Dbis", where), "bis.Dbis", where)
+    return m * S @ Mbis @ S, m * math.sqrt(g / L) * S @ Dbis @ S
+
+
+@dataclass(frozen=True, eq=False)
+class VesselRecord:
+    """One library vessel: model matrices, provenance, units and load data.
+
+    Attributes
+    ----------
+    name, title, citation, notes : str
+    form : str
+        How the file gives the model (see the module docstring).
+    units : dict
+        Unit strings of every field.
+    M, D : ndarray (3, 3)
+        Inertia incl. added mass (kg, kg m, kg m^2) and linear damping.
+    D_abs, D_sq : ndarray (3, 3, 3)
+        Nonlinear damping (``D_n(nu) = sum_j |nu_j| D_abs[j] + nu_j^2 D_sq[j]``).
+    nominal_damping : str
+        ``"linear"`` or ``"operating-point"``: which ``D`` the nominal
+        :meth:`vessel` carries.
+    operating_point : ndarray (3,) or None
+        ``nu`` at which ``"operating-point"`` evaluates ``D(nu)``, m/s, m/s, rad/s.
+    hull : HullBox or None
+    wind : WindCoefficients or None
+    actuators : Actuators or None
+        Thrust limits, rate limits and lag.
+    assumed : tuple of str
+        Fields that are assumptions, not source data.
+    path : str
+        File the record came from.
+    """
+
+    name: str
+    title: str
+    citation: str
+    notes: str
+    form: str
+    units: dict[str, str]
+    M: Array
+    D: Array
+    D_abs: Array = field(default_factory=lambda: np.zeros((3, 3, 3)))
+    D_sq: Array = field(default_factory=lambda: np.zeros((3, 3, 3)))
+    nominal_damping: str = "linear"
+    operating_point: Array | None = None
+    hull: HullBox | None = None
+    wind: WindCoefficients | None = None
+    actuators: Actuators | None = None
+    assumed: tuple[str, ...] = ()
+    path: str = ""
+
+    @property
+    def is_diagonal(self) -> bool:
+        """True when ``M`` and ``D`` are diagonal (the paper's assumption)."""
+        off = ~np.eye(3, dtype=bool)
+        return bool(np.all(self.M[off] == 0) and np.all(self.D[off] == 0))
+
+    @property
+    def linear_damping_dissipative(self) -> bool:
+        """Property 6 for the linear ``D``: ``(D + D^T)/2 > 0``."""
+        return bool(np.linalg.eigvalsh(0.5 * (self.D + self.D.T)).min() > 0)
+
+    def damping(self, nu: ArrayLike) -> Array:
+        """``D(nu)``: linear plus nonlinear damping at body velocity ``nu``."""
+        return self.plant().damping(nu)
+
+    def plant(self) -> Plant:
+        """The true ship: ``M``, linear and nonlinear ``D``."""
+        return Plant(M=self.M, D=self.D, D_abs=self.D_abs, D_sq=self.D_sq, name=self.name,
+                     source=self.citation)
+
+    def vessel(self, damping: str | None = None) -> Vessel:
+        """The controller's nominal model.
+
+        ``damping``: ``"linear"`` (the file's linear ``D``; raises for a
+        non-dissipative one), ``"operating-point"`` (``D(nu)`` at
+        :attr:`operating_point`) or ``None`` (the file's ``[nominal]`` choice).
+        """
+        damping = damping or self.nominal_damping
+        if damping == "linear":
+            D = self.D
+            if not self.linear_damping_dissipative:
+                raise ValueError(
+                    f"{self.name}: the linear D is not dissipative (Property 6 fails: "
+                    f"eigenvalues of (D+D^T)/2 = {np.linalg.eigvalsh(0.5 * (D + D.T)).round(4)}); "
+                    "use damping='operating-point'"
+                )
+        elif damping == "operating-point":
+            if self.operating_point is None:
+                raise ValueError(f"{self.name}: no [nominal] operating_point in {self.path}")
+            D = self.damping(self.operating_point)
+        else:
+            raise ValueError(f"damping must be 'linear' or 'operating-point', got {damping!r}")
+        return Vessel(M=self.M, D=D, name=self.name, source=self.citation)
+
+
+def _vessel_dir():
+    return resources.files("shiptrack") / "vessels"
+
+
+def available() -> list[str]:
+    """Names of the library vessels (file stems), sorted."""
+    return sorted(p.name[:-5] for p in _vessel_dir().iterdir() if p.name.endswith(".toml"))
+
+
+def load(name: str) -> VesselRecord:
+    """Load library vessel ``name``; ``KeyError`` lists the valid names."""
+    if name not in available():
+        raise KeyError(f"unknown library vessel {name!r}; valid: {', '.join(available())}")
+    path = _vessel_dir() / f"{name}.toml"
+    return _parse(tomllib.loads(path.read_text(encoding="utf-8")), str(path))
+
+
+def load_file(path: str | Path) -> VesselRecord:
+    """Load a vessel file in the library format from ``path``."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise LibraryError(f"{path}: not valid TOML: {exc}") from None
+    return _parse(data, str(path))
+
+
+def _parse(data: dict, where: str) -> VesselRecord:
+    form = _get(data, "vessel.form", where)
+    if form not in FORMS:
+        raise LibraryError(f"{where}: vessel.form must be one of {FORMS}, got {form!r}")
+    D_abs = D_sq = np.zeros((3, 3, 3))
+    if form == "matrices":
+        M = _matrix(_get(data, "model.M", where), "model.M", where)
+        D = _matrix(_get(data, "model.D", where), "model.D", where)
+    elif form == "bis":
+        M, D = _from_bis(_get(data, "bis", where), where)
+    else:
+        M, D, D_abs, D_sq = _from_coefficients(_get(data, "coefficients", where), where)
+    nominal = data.get("nominal", {})
+    op = nominal.get("operating_point")
+    hull = wind = act = None
+    try:
+        if "dimensions" in data:
+            d = data["dimensions"]
+            hull = HullBox(length=d["length"], beam=d["beam"], draft=d["draft"])
+        if "wind" in data:
+            wind = WindCoefficients(**data["wind"])
+        if "thrust" in data:
+            act = Actuators(**data["thrust"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise LibraryError(f"{where}: bad [dimensions], [wind] or [thrust]: {exc}") from None
+    return VesselRecord(
+        name=_get(data, "vessel.name", where),
+        title=_get(data, "vessel.title", where),
+        citation=_get(data, "vessel.citation", where),
+        notes=data["vessel"].get("notes", ""),
+        form=form,
+        units=dict(_get(data, "units", where)),
+        M=M, D=D, D_abs=D_abs, D_sq=D_sq,
+        nominal_damping=nominal.get("damping", "linear"),
+        operating_point=None if op is None else np.array(op, dtype=float),
+        hull=hull, wind=wind, actuators=act,
+        assumed=tuple(data.get("assumed", {}).get("fields", ())),
+        path=where,
+    )

@@ -1,0 +1,242 @@
+"""Single-run fast path: :func:`simulate_fast`, a drop-in for :func:`shiptrack.simulate`."""
+
+from __future__ import annotations
+
+import os
+import time
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from shiptrack.sim.compiled import kernels as _k
+from shiptrack.sim.compiled.params import scenario_arrays
+from shiptrack.sim.compiled.policy import mark_compiled, unsupported
+from shiptrack.sim.continuous import output_grid
+from shiptrack.sim.result import SimulationResult, Status
+
+if TYPE_CHECKING:
+    from shiptrack.io.scenario import Scenario
+
+__all__ = [
+    "simulate_fast", "unsupported", "is_compiled", "integrate_arrays", "derived_signals",
+    "status_of", "warm_up", "METHOD",
+]
+
+Array = NDArray[np.float64]
+
+_MARKED = False
+
+#: ``stats["method"]`` of fast-path results.
+METHOD = "radau5-compiled"
+
+_STATUS = {
+    _k.STATUS_OK: Status.OK,
+    _k.STATUS_FILTER_SINGULAR: Status.FILTER_SINGULAR,
+    _k.STATUS_DIVERGED: Status.DIVERGED,
+    _k.STATUS_SOLVER_FAILED: Status.SOLVER_FAILED,
+}
+
+
+def status_of(code: int) -> Status:
+    """The :class:`~shiptrack.sim.result.Status` of an integrator status code."""
+    return _STATUS[int(code)]
+
+
+def _message(status: Status, t_end: float, k2: float, bound: float) -> str:
+    """Human-readable reason, worded as :func:`shiptrack.simulate` words it."""
+    advice = ""
+    if k2 >= 0:
+        advice = (
+            f" k2 = {k2:+.6g} is not negative: the design needs k2 < 0 (eq 17 gives a "
+            "negative k2; the paper's printed k2 = +3e6 has the wrong sign, see "
+            "docs/paper-errata.md)."
+        )
+    if status is Status.OK:
+        return "reached t_final"
+    if status is Status.FILTER_SINGULAR:
+        return (
+            f"filter singularity at t = {t_end:.6g} s: |Atan f| reached pi/2 "
+            "(f = tan(theta) is singular)." + advice
+        )
+    if status is Status.DIVERGED:
+        return f"diverged at t = {t_end:.6g} s: position error exceeded {bound:g} m." + advice
+    return f"solver failed at t = {t_end:.6g} s: step size too small or non-finite state." + advice
+
+
+def integrate_arrays(
+    p: Array, y0: Array, breaks: Array, forces: Array, grid: Array, opts: Array
+) -> tuple[int, Array, Array, NDArray[np.int64]]:
+    """Run the compiled integrator on packed arrays (see :mod:`shiptrack.sim.compiled.params`).
+
+    Returns
+    -------
+    status : int
+        Integrator status code.
+    t : ndarray (n,)
+        Sample times: 0, the grid points reached, and an event time if any.
+    Y : ndarray (n, 9)
+        States ``[eta, nu, theta]`` at ``t``.
+    stats : ndarray of int64 (N_STATS,)
+        Counters, named by ``kernels.STAT_NAMES``.
+    """
+    m = grid.size
+    out_t = np.empty(m + 1)
+    out_y = np.empty((m + 1, _k.N_STATE))
+    stats = np.zeros(_k.N_STATS, dtype=np.int64)
+    err_max = np.zeros(3)
+    status = _k.integrate(
+        y0, p, breaks, forces, forces.shape[0], grid, opts, out_t, out_y, stats, err_max, True
+    )
+    global _MARKED
+    if not _MARKED:  # the kernels are in numba's cache now (compiled or loaded)
+        mark_compiled()
+        _MARKED = True
+    n = int(stats[_k.S_NOUT])
+    return int(status), out_t[:n], out_y[:n], stats
+
+
+def derived_signals(t: Array, Y: Array, p: Array) -> dict[str, Array]:
+    """Reference, wrapped error, command, filter states and ``V`` on the samples (numpy).
+
+    Vectorised over samples, the same formulas as
+    :meth:`SimulationResult.from_states`: ``eta_d`` (exactly the reference's
+    arithmetic), ``e`` with ``e_3`` wrapped, ``tau`` of control law (16) in the
+    body-frame form of :mod:`shiptrack.sim.compiled.kernels`, ``theta``,
+    ``xi = theta - k2 e_lift`` (eq 24) and ``V`` of eq (13) with the
+    controller's ``M``.
+    """
+    tc = t[:, None]
+    amp, om = p[_k.P_AMP:_k.P_AMP + 3], p[_k.P_OMEGA:_k.P_OMEGA + 3]
+    c1 = p[_k.P_C1:_k.P_C1 + 3]
+    arg = om * tc + p[_k.P_PHASE:_k.P_PHASE + 3]
+    sn = np.sin(arg)
+    eta_d = p[_k.P_C0:_k.P_C0 + 3] + c1 * tc + amp * sn
+    vd = c1 + amp * om * np.cos(arg)
+    ad = -amp * om * om * sn
+    eta, nu, theta = Y[:, 0:3], Y[:, 3:6], Y[:, 6:9]
+    e_lift = eta - eta_d
+    e = e_lift.copy()
+    e[:, 2] = e[:, 2] - 2.0 * np.pi * np.floor((e[:, 2] + np.pi) / (2.0 * np.pi))
+    k2 = p[_k.P_K2]
+    Mc = p[_k.P_MC:_k.P_MC + 9].reshape(3, 3)
+    Dc = p[_k.P_DC:_k.P_DC + 9].reshape(3, 3)
+    with np.errstate(all="ignore"):
+        Ae = np.arctan(e)
+        Ce = 1.0 / (1.0 + e * e)
+        Cf = np.cos(theta) ** 2
+        g = k2 * theta / Cf + Ae
+        al = -theta - Ae + vd
+        br = Ce * (-theta - Ae) + Cf * (-theta + Ae) - ad
+        c, s = np.cos(eta[:, 2]), np.sin(eta[:, 2])
+
+        def body(w: Array) -> Array:
+            return np.stack((c * w[:, 0] + s * w[:, 1], -s * w[:, 0] + c * w[:, 1], w[:, 2]), 1)
+
+        G, be, B = body(g), body(al), body(br)
+        Bs = B + np.stack((-be[:, 2] * be[:, 1], be[:, 2] * be[:, 0], np.zeros_like(c)), 1)
+        q = be @ Mc[:2].T
+        cb = np.stack((-q[:, 1] * be[:, 2], q[:, 0] * be[:, 2],
+                       q[:, 1] * be[:, 0] - q[:, 0] * be[:, 1]), 1)
+        tau = -G - Bs @ Mc.T + cb + be @ Dc.T
+        e_dot = np.stack((c * nu[:, 0] - s * nu[:, 1], s * nu[:, 0] + c * nu[:, 1], nu[:, 2]),
+                         1) - vd
+        sb = body(np.arctan(e) + theta + e_dot)
+        V = (0.5 * np.einsum("ni,ij,nj->n", sb, Mc, sb)
+             + (e * Ae - 0.5 * np.log1p(e * e)).sum(1)
+             + (theta * np.tan(theta) + np.log(np.cos(theta))).sum(1))
+    return {"eta_d": eta_d, "e": e, "tau": tau, "theta": theta.copy(),
+            "xi": theta - k2 * e_lift, "V": V}
+
+
+def _result(
+    scenario: Scenario, t: Array, Y: Array, p: Array, breaks: Array, forces: Array,
+    status: Status, stats: dict, wall: float,
+) -> SimulationResult:
+    """Wrap raw samples as a :class:`SimulationResult`."""
+    sig = derived_signals(t, Y, p)
+    seg = np.clip(np.searchsorted(breaks, t, side="right") - 1, 0, len(forces) - 1)
+    ctrl = scenario.controller
+    return SimulationResult(
+        t=t, eta=Y[:, 0:3].copy(), nu=Y[:, 3:6].copy(), eta_d=sig["eta_d"], e=sig["e"],
+        tau=sig["tau"], tau_w=forces[seg], theta=sig["theta"], xi=sig["xi"], V=sig["V"],
+        status=status,
+        message=_message(status, float(t[-1]), ctrl.k2, scenario.options.divergence_bound),
+        stats=stats, wall_time=wall, scenario=scenario,
+    )
+
+
+def simulate_fast(scenario: Scenario) -> SimulationResult:
+    """Simulate a scenario on the compiled fast path.
+
+    The same closed loop as :func:`shiptrack.simulate` (plant (1), control law
+    (16), filter (12) or (24)-(25) in the ``theta`` realisation, wrapped
+    heading error, the same terminal events), integrated by the compiled
+    Radau IIA method of :func:`shiptrack.sim.compiled.kernels.integrate`.  ``options.method``
+    and ``options.filter_form`` are not used: the fast path always integrates
+    the ``theta`` form, which for output feedback is the same trajectory as
+    the literal ``xi`` filter (``xi`` is reported from ``theta - k2 e``).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Its reference must be a :class:`~shiptrack.world.reference.Sinusoid` or
+        :class:`~shiptrack.world.reference.Line`, and it must not be a sampled-data
+        scenario (see :func:`unsupported`).
+
+    Raises
+    ------
+    TypeError
+        For a scenario the fast path does not cover (:func:`unsupported`).
+
+    Returns
+    -------
+    SimulationResult
+        As from :func:`shiptrack.simulate`, with ``stats["method"] =
+        "radau5-compiled"``.  Unlike the reference, every grid point is
+        sampled, also those that fall on a disturbance breakpoint.
+    """
+    start = time.perf_counter()
+    why = unsupported(scenario)
+    if why is not None:
+        raise TypeError(why)
+    p, y0, breaks, forces, opts = scenario_arrays(scenario)
+    grid = output_grid(scenario.options.t_final, scenario.options.output_dt)
+    code, t, Y, counters = integrate_arrays(p, y0, breaks, forces, grid, opts)
+    stats: dict = {name: int(counters[i]) for i, name in enumerate(_k.STAT_NAMES[:-1])}
+    stats.update(method=METHOD, filter_form="theta")
+    wall = time.perf_counter() - start
+    return _result(scenario, t, Y, p, breaks, forces, status_of(code), stats, wall)
+
+
+def warm_up() -> float:
+    """Load (or compile, on the very first call) the kernels; returns seconds taken.
+
+    Runs the compiled integrator once on a tiny problem, so that a later timed
+    run measures no compilation.
+    """
+    start = time.perf_counter()
+    p = np.zeros(_k.N_PARAMS)
+    for off in (_k.P_M, _k.P_MINV, _k.P_D, _k.P_MC, _k.P_DC):
+        p[off:off + 9] = np.eye(3).ravel()
+    p[_k.P_K2] = -2.0
+    breaks = np.array([0.0, 0.01])
+    forces = np.zeros((1, 3))
+    grid = np.array([0.0, 0.01])
+    opts = np.array([1e-6, 1e-6, 1e300, 1e4, 0.0, 1e4, np.inf])
+    y0 = np.zeros(_k.N_STATE)
+    integrate_arrays(p, y0, breaks, forces, grid, opts)
+    return time.perf_counter() - start
+
+
+def is_compiled() -> bool:
+    """True when the compiled integrator is in numba's on-disk cache (no JIT needed).
+
+    Looks for the cache index of :func:`shiptrack.sim.compiled.kernels.integrate`
+    (numba keeps it in ``__pycache__`` beside the module, or under
+    ``NUMBA_CACHE_DIR``).  A stale index (after the source changed) makes numba
+    recompile once; that only happens after an upgrade.
+    """
+    cache_file = getattr(getattr(_k.integrate, "_cache", None), "_cache_file", None)
+    index = getattr(cache_file, "_index_path", None)
+    return bool(index) and os.path.exists(index)

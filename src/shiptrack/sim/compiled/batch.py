@@ -1,0 +1,303 @@
+"""Batch simulation: N closed-loop runs in one call, in parallel over the cores.
+
+:func:`simulate_batch` packs N scenarios (each with its own vessel,
+reference, gain, initial state, disturbance and tolerances, on one common
+output grid) into preallocated arrays and integrates them with a
+``numba.prange`` loop over runs, each run entirely in compiled code
+(:func:`shiptrack.sim.compiled.kernels.integrate`).  Piecewise-constant
+disturbances are handled inside the compiled loop, not by restarting an
+integrator per segment.
+
+:func:`monte_carlo` builds the scenarios of a Figure-2-style Monte-Carlo
+study with per-run seeds from :func:`shiptrack.seeds.derive_seeds`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from shiptrack.control.controller import AtanTracking
+from shiptrack.seeds import derive_seeds
+from shiptrack.sim.compiled import kernels as _k
+from shiptrack.sim.compiled.api import status_of, unsupported
+from shiptrack.sim.compiled.kernels import N_STATE
+from shiptrack.sim.compiled.params import initial_state, pack_options, pack_params
+from shiptrack.sim.continuous import output_grid
+from shiptrack.sim.result import Status
+from shiptrack.world.disturbance import RandomHeldForce
+
+if TYPE_CHECKING:
+    from shiptrack.io.scenario import Scenario
+
+__all__ = ["BatchResult", "simulate_batch", "monte_carlo", "run_packed"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class BatchResult:
+    """Outcome of :func:`simulate_batch`, one row per run.
+
+    Attributes
+    ----------
+    status_code : ndarray of int8 (N,)
+        0 ok, 1 filter_singular, 2 diverged, 3 solver_failed.
+    t_end : ndarray (N,)
+        Time of the last sample, s (``t_final`` for a run that finished).
+    y_end : ndarray (N, 9)
+        Last state ``[eta, nu, theta]``.
+    err_max : ndarray (N, 3)
+        Largest ``|e_x|``, ``|e_y|`` (m) and wrapped ``|e_psi|`` (rad) over the
+        grid samples at ``t >= t_stat``.
+    stats : ndarray of int64 (N, 8)
+        Integrator counters: nfev, njev, nlu, nsteps, naccept, nreject,
+        segments, samples.
+    grid : ndarray (m,)
+        The common output grid.
+    T, Y : ndarray (N, m + 1), (N, m + 1, 9), or None
+        All sample times and states when ``store="grid"``: row ``k`` of run
+        ``i`` is valid for ``k < n_out[i]``; sample 0 is t = 0, then the grid
+        points reached, then an event time if one ended the run.
+    n_out : ndarray of int64 (N,)
+        Valid samples per run (1 when only the final state is kept).
+    wall_time : float
+        Seconds for the compiled batch (packing excluded).
+    threads : int
+        Threads used.
+    """
+
+    status_code: NDArray[np.int8]
+    t_end: Array
+    y_end: Array
+    err_max: Array
+    stats: NDArray[np.int64]
+    grid: Array
+    T: Array | None
+    Y: Array | None
+    n_out: NDArray[np.int64]
+    wall_time: float
+    threads: int
+
+    @property
+    def status(self) -> list[Status]:
+        """Per-run :class:`~shiptrack.sim.result.Status`."""
+        return [status_of(c) for c in self.status_code]
+
+    @property
+    def n(self) -> int:
+        """Number of runs."""
+        return int(self.status_code.shape[0])
+
+    @property
+    def success(self) -> NDArray[np.bool_]:
+        """Per-run ``status == ok``."""
+        return self.status_code == _k.STATUS_OK
+
+    def samples(self, i: int) -> tuple[Array, Array]:
+        """``(t, Y)`` of run ``i`` (needs ``store="grid"``)."""
+        if self.Y is None or self.T is None:
+            raise ValueError('samples need simulate_batch(..., store="grid")')
+        k = int(self.n_out[i])
+        return self.T[i, :k], self.Y[i, :k]
+
+
+def run_packed(
+    y0: Array, p: Array, breaks: Array, forces: Array, nseg: NDArray[np.int64], grid: Array,
+    opts: Array, *, store: bool = False, threads: int | None = None,
+) -> BatchResult:
+    """Integrate N packed runs in parallel (the array-level API).
+
+    Parameters
+    ----------
+    y0 : ndarray (N, 9)
+        Initial states ``[eta, nu, theta]``.
+    p : ndarray (N, N_PARAMS)
+        Parameter vectors (:func:`shiptrack.sim.compiled.params.pack_params`).
+    breaks : ndarray (N, S + 1)
+        Breakpoints, padded; run ``i`` uses ``breaks[i, :nseg[i] + 1]``.
+    forces : ndarray (N, S, 3)
+        Segment forces, padded likewise.
+    nseg : ndarray of int64 (N,)
+        Segments per run.
+    grid : ndarray (m,)
+        Common output grid, starting at 0.
+    opts : ndarray (N, N_OPTIONS)
+        Options per run (:func:`shiptrack.sim.compiled.params.pack_options`).
+    store : bool
+        Keep every sample (memory ``N (m + 1) 9`` doubles) or only the last.
+    threads : int, optional
+        Threads to use; default all of numba's (the machine's cores).
+
+    Returns
+    -------
+    BatchResult
+    """
+    n = y0.shape[0]
+    m = grid.size
+    rows = m + 1 if store else 1
+    out_t = np.empty((n, rows))
+    out_y = np.empty((n, rows, N_STATE))
+    stats = np.zeros((n, _k.N_STATS), dtype=np.int64)
+    err_max = np.zeros((n, 3))
+    status = np.zeros(n, dtype=np.int8)
+    old = numba.get_num_threads()
+    use = old if threads is None else max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS))
+    numba.set_num_threads(use)
+    try:
+        start = time.perf_counter()
+        with numba.parallel_chunksize(1):
+            _k.integrate_many(
+                y0, p, breaks, forces, nseg, grid, opts, out_t, out_y, stats, err_max, status,
+                store,
+            )
+        wall = time.perf_counter() - start
+    finally:
+        numba.set_num_threads(old)
+    n_out = stats[:, _k.S_NOUT].copy()
+    last = np.maximum(n_out - 1, 0) if store else np.zeros(n, dtype=np.int64)
+    idx = np.arange(n)
+    return BatchResult(
+        status_code=status, t_end=out_t[idx, last], y_end=out_y[idx, last].copy(),
+        err_max=err_max, stats=stats, grid=grid, T=out_t if store else None,
+        Y=out_y if store else None, n_out=n_out,
+        wall_time=wall, threads=use,
+    )
+
+
+def _pack(scenarios: Sequence[Scenario], t_stat: float):
+    """Padded per-run arrays and the common grid of a list of scenarios."""
+    first = scenarios[0].options
+    for sc in scenarios:
+        if sc.options.t_final != first.t_final or sc.options.output_dt != first.output_dt:
+            raise ValueError("all scenarios of a batch need the same t_final and output_dt")
+    n = len(scenarios)
+    segs = [sc.disturbance.segments(sc.options.t_final) for sc in scenarios]
+    s_max = max(len(f) for _, f in segs)
+    breaks = np.zeros((n, s_max + 1))
+    forces = np.zeros((n, s_max, 3))
+    nseg = np.zeros(n, dtype=np.int64)
+    y0 = np.empty((n, N_STATE))
+    p = np.empty((n, pack_params(scenarios[0].vessel, scenarios[0].reference, -1.0).size))
+    opts = np.empty((n, len(pack_options(1e-8, 1e-8))))
+    cache: dict[tuple[int, int, int, float], Array] = {}
+    for i, (sc, (b, f)) in enumerate(zip(scenarios, segs, strict=True)):
+        k = len(f)
+        nseg[i] = k
+        breaks[i, : k + 1] = b
+        breaks[i, k + 1:] = b[-1]
+        forces[i, :k] = f
+        ctrl = sc.controller
+        key = (id(sc.vessel), id(ctrl.vessel), id(sc.reference), ctrl.k2)
+        if key not in cache:
+            cache[key] = pack_params(sc.vessel, sc.reference, ctrl.k2, model=ctrl.vessel)
+        p[i] = cache[key]
+        y0[i] = initial_state(sc.eta0, sc.nu0)
+        o = sc.options
+        opts[i] = pack_options(o.rtol, o.atol, o.max_step, o.divergence_bound, t_stat=t_stat)
+    return y0, p, breaks, forces, nseg, output_grid(first.t_final, first.output_dt), opts
+
+
+def simulate_batch(
+    scenarios: Sequence[Scenario],
+    *,
+    store: str = "final",
+    threads: int | None = None,
+    t_stat: float = 0.0,
+) -> BatchResult:
+    """Simulate many scenarios in one call, in parallel.
+
+    Parameters
+    ----------
+    scenarios : sequence of Scenario
+        Any vessels, references (Sinusoid or Line), gains, initial states,
+        disturbances and tolerances; all with the same ``t_final`` and
+        ``output_dt``.
+    store : {"final", "grid"}
+        ``"final"``: keep the last state and the error maxima only;
+        ``"grid"``: keep every sample of every run.
+    threads : int, optional
+        Number of threads (default: all cores numba sees).
+    t_stat : float
+        ``err_max`` is taken over samples at ``t >= t_stat`` (s).
+
+    Returns
+    -------
+    BatchResult
+        Row ``i`` equals :func:`shiptrack.sim.compiled.simulate_fast` on
+        ``scenarios[i]``, bit for bit: the runs are independent.
+    """
+    if store not in ("final", "grid"):
+        raise ValueError(f'store must be "final" or "grid", got {store!r}')
+    if len(scenarios) == 0:
+        raise ValueError("simulate_batch needs at least one scenario")
+    for i, sc in enumerate(scenarios):
+        why = unsupported(sc)
+        if why is not None:
+            raise TypeError(f"scenario {i}: {why}")
+    y0, p, breaks, forces, nseg, grid, opts = _pack(scenarios, t_stat)
+    return run_packed(
+        y0, p, breaks, forces, nseg, grid, opts, store=store == "grid", threads=threads
+    )
+
+
+def monte_carlo(
+    base: Scenario,
+    n: int,
+    *,
+    seed: int = 0,
+    position_spread: float = 10.0,
+    heading_spread: float = 1.0,
+    magnitude: Sequence[float] = (2e6, 2e6, 2e7),
+    hold: float = 0.1,
+    k2: float | None = None,
+) -> list[Scenario]:
+    """Scenarios for a Monte-Carlo study in the style of the paper's Figure 2.
+
+    Run ``i`` starts at rest at ``eta0 = [U(-a, a), U(-a, a), U(-b, b)]``
+    (``a = position_spread`` m, ``b = heading_spread`` rad) and is disturbed by
+    :class:`~shiptrack.world.disturbance.RandomHeldForce` ``(magnitude, hold,
+    seed=derive_seeds(seed, n)[i])``.  The initial pose comes from the
+    independent stream ``SeedSequence(seed, spawn_key=(i, 1))``.  Everything
+    about run ``i`` depends only on ``seed`` and ``i``.
+
+    Parameters
+    ----------
+    base : Scenario
+        Vessel, reference, controller and options shared by all runs.
+    n : int
+        Number of runs.
+    seed : int
+        Batch seed.
+    position_spread, heading_spread : float
+        Half-widths of the uniform initial pose, m and rad.
+    magnitude : sequence of 3 floats
+        Disturbance bound per axis, N, N, N m.
+    hold : float
+        Disturbance hold time, s.
+    k2 : float, optional
+        Gain for every run (default: the base controller's).
+    """
+    seeds = derive_seeds(seed, n)
+    ctrl = base.controller
+    if k2 is not None and k2 != ctrl.k2:
+        ctrl = AtanTracking(ctrl.vessel, float(k2), ctrl.feedback)
+    spread = np.array([position_spread, position_spread, heading_spread], dtype=float)
+    out = []
+    for i in range(n):
+        rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(i, 1))))
+        eta0 = rng.uniform(-1.0, 1.0, 3) * spread
+        dist = RandomHeldForce(np.asarray(magnitude, dtype=float), hold, seed=int(seeds[i]))
+        out.append(
+            dataclasses.replace(base, controller=ctrl, eta0=eta0, nu0=np.zeros(3),
+                                disturbance=dist)
+        )
+    return out
+

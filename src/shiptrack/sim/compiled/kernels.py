@@ -1,0 +1,1119 @@
+"""Compiled code of the fast path: closed-loop kernels, Radau IIA integrator, batch driver.
+
+Every function here is a ``numba.njit(cache=True)`` function of plain float64
+arrays: the right-hand side :func:`rhs`, its analytic Jacobian and time
+derivative :func:`jacobian`, the controller step :func:`controller_step`, the
+integrator :func:`integrate` and the parallel batch driver
+:func:`integrate_many`.  The integrator calls the kernels without touching the
+Python interpreter.  The kernels  They compute the mathematics of
+:mod:`shiptrack.sim.continuous` in its ``"theta"`` filter form, ``y = [eta, nu,
+theta]`` with ``theta = Atan f``: the plant (1), the corrected control law
+(16) and the filter (12) written for ``theta``,
+``theta' = C_f (Atan e - theta) + k2 s``.  For output feedback, filter (25) in
+the variable ``theta = xi + k2 e`` of eq (24) is the same ODE, so both
+feedback modes share these kernels.  ``e = eta - eta_d`` with ``e_3`` wrapped
+to ``[-pi, pi)``, as :func:`shiptrack.control.control_law.tracking_error` does.
+
+Body-frame form of (16)
+-----------------------
+With ``beta = J^T alpha``, ``G = J^T (k2 theta / C_f + Atan e)`` and
+``B = J^T bracket`` (the ``M_eta(...)`` bracket of (16)), the identities
+``J^T M_eta = M J^T``, ``J^T D_eta = D J^T`` and ``J^T C_eta(alpha) alpha =
+C(beta) beta - beta_3 M S beta`` (eq 3 with ``J' = J S r``; it equals the
+Christoffel form's ``C_chr(alpha) alpha``, notes on eq 3) give
+
+``tau = -G - M (B + beta_3 S beta) + C(beta) beta + D beta``
+
+with the controller's ``M`` and ``D``, and then eq (1),
+``nu' = M^{-1} (tau + tau_w - C(nu) nu - D nu)`` with the plant's.  No 3x3
+matrix product is formed at run time.
+
+Parameter vector
+----------------
+``p`` (length :data:`N_PARAMS`) packs the plant's ``M``, ``M^{-1}``, ``D``
+(row-major 3x3 each, offsets :data:`P_M`, :data:`P_MINV`, :data:`P_D`), the
+gain ``k2`` (:data:`P_K2`), the reference and the controller's ``M``, ``D``
+(:data:`P_MC`, :data:`P_DC`).  Both built-in references are closed form:
+``eta_d(t) = c0 + c1 t + a sin(omega t + phase)`` per axis covers
+:class:`~shiptrack.world.reference.Sinusoid` (``c1 = 0``) and
+:class:`~shiptrack.world.reference.Line` (``a = 0``) with one code path.
+
+The kernels are written out flat, without helper functions: numba compiles
+each helper separately, and a flat kernel both compiles several times faster
+and runs faster (no call overhead).
+
+All compiled code of the fast path lives in this one module on purpose:
+numba's on-disk cache (``cache=True``) is invalidated when a function's own
+source file changes, not when a function it calls in another file changes.
+Keeping the kernels, the integrator and the batch driver together keeps the
+cache consistent.
+
+Integrator: Radau IIA of order 5
+--------------------------------
+:func:`integrate` runs one closed-loop simulation entirely in compiled code
+(``numba.njit(cache=True)``): no Python call per step, per Newton iteration or
+per disturbance segment.  The method is the three-stage Radau IIA collocation
+method (order 5, stiffly accurate, L-stable) in the form of Hairer and
+Wanner's RADAU5 (*Solving Ordinary Differential Equations II*, sec. IV.8;
+constants as in ``scipy.integrate.Radau``):
+
+* simplified Newton iterations on the transformed stage system, with one real
+  and one complex 9x9 LU of ``mu/h I - J``, the analytic Jacobian of
+  :func:`shiptrack.sim.compiled.kernels.jacobian`, and RADAU5's reuse rules (keep
+  ``J`` while Newton contracts fast, keep the LU while ``h`` changes by less
+  than 20 %); the contraction estimate carries over between steps, so a good
+  extrapolated start converges in one iteration;
+* the embedded error estimate filtered through ``(mu/h I - J)^{-1}``, which
+  stays reliable on the stiff filter mode (eigenvalue ~ ``k2``), with RADAU5's
+  mapping of the user tolerances onto it (``rtol' = 0.1 rtol^(2/3)``);
+* Gustafsson's predictive step-size control;
+* the cubic collocation polynomial as dense output, for the output grid, the
+  next step's Newton start and the terminal events.
+
+The disturbance is piecewise constant (:meth:`Disturbance.segments`).  A step
+never crosses a breakpoint: it is clipped to land on it, the next segment's
+force is loaded, and integration goes on with the same Jacobian (the force is
+additive, so the Jacobian does not change) and the step size from before the
+clip.  Nothing restarts at a breakpoint.
+
+Terminal events are those of :func:`shiptrack.simulate`: filter singularity
+(``max |theta_i| >= pi/2 - 1e-6``) and divergence (position error above the
+bound).  They are checked after every accepted step and located by bisection
+on the dense output.  Before an event ends the run, the step is redone with
+10x, 100x and 1000x smaller steps: in the initial boundary layer (duration
+~1/|k2|) ``theta`` can come within 1e-2 of pi/2, and one large step through
+it can overshoot the threshold although the solution does not reach it.
+
+The integrator is one flat function (plus the small LU routines), for the
+same compile-time and call-overhead reasons as the kernels.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+__all__ = [
+    "N_STATE",
+    "N_PARAMS",
+    "N_WORK",
+    "P_M",
+    "P_MINV",
+    "P_D",
+    "P_K2",
+    "P_C0",
+    "P_C1",
+    "P_AMP",
+    "P_OMEGA",
+    "P_PHASE",
+    "P_MC",
+    "P_DC",
+    "rhs",
+    "jacobian",
+    "controller_step",
+    "integrate",
+    "integrate_many",
+    "STATUS_OK",
+    "STATUS_FILTER_SINGULAR",
+    "STATUS_DIVERGED",
+    "STATUS_SOLVER_FAILED",
+    "N_OPTIONS",
+    "N_STATS",
+    "STAT_NAMES",
+]
+
+#: Closed-loop state size: ``[x, y, psi, u, v, r, theta_x, theta_y, theta_psi]``.
+N_STATE = 9
+P_M = 0
+P_MINV = 9
+P_D = 18
+P_K2 = 27
+P_C0 = 28
+P_C1 = 31
+P_AMP = 34
+P_OMEGA = 37
+P_PHASE = 40
+P_MC = 43
+P_DC = 52
+#: Length of the parameter vector ``p``.
+N_PARAMS = 61
+#: Shape of the scratch array of :func:`jacobian`.
+N_WORK = (24, 7)
+
+_TWO_PI = 2.0 * math.pi
+
+
+@njit(cache=True, inline="always")
+def _control_law(t, eta0, eta1, psi, th0, th1, th2, p):
+    """Control law (16) in the body frame, and what :func:`rhs` reuses from it.
+
+    Inlined (numba ``inline="always"``) into :func:`rhs` and
+    :func:`controller_step`, so both evaluate the same arithmetic with no call.
+    Returns ``(tau0, tau1, tau2, A0, A1, A2, Cf0, Cf1, Cf2, vd0, vd1, vd2, c, s)``:
+    the command, ``Atan e``, ``C_f``, ``eta_d'`` and ``cos psi``, ``sin psi``.
+    """
+    k2 = p[P_K2]
+    # reference eta_d, eta_d', eta_d''
+    arg0 = p[P_OMEGA] * t + p[P_PHASE]
+    arg1 = p[P_OMEGA + 1] * t + p[P_PHASE + 1]
+    arg2 = p[P_OMEGA + 2] * t + p[P_PHASE + 2]
+    s0 = math.sin(arg0)
+    s1 = math.sin(arg1)
+    s2 = math.sin(arg2)
+    vd0 = p[P_C1] + p[P_AMP] * p[P_OMEGA] * math.cos(arg0)
+    vd1 = p[P_C1 + 1] + p[P_AMP + 1] * p[P_OMEGA + 1] * math.cos(arg1)
+    vd2 = p[P_C1 + 2] + p[P_AMP + 2] * p[P_OMEGA + 2] * math.cos(arg2)
+    ad0 = -p[P_AMP] * p[P_OMEGA] * p[P_OMEGA] * s0
+    ad1 = -p[P_AMP + 1] * p[P_OMEGA + 1] * p[P_OMEGA + 1] * s1
+    ad2 = -p[P_AMP + 2] * p[P_OMEGA + 2] * p[P_OMEGA + 2] * s2
+    # tracking error, heading wrapped
+    e0 = eta0 - (p[P_C0] + p[P_C1] * t + p[P_AMP] * s0)
+    e1 = eta1 - (p[P_C0 + 1] + p[P_C1 + 1] * t + p[P_AMP + 1] * s1)
+    e2 = psi - (p[P_C0 + 2] + p[P_C1 + 2] * t + p[P_AMP + 2] * s2)
+    e2 = e2 - _TWO_PI * math.floor((e2 + math.pi) / _TWO_PI)
+    # Atan e, C_e, C_f = cos^2 theta (eqs 11, 15)
+    A0 = math.atan(e0)
+    A1 = math.atan(e1)
+    A2 = math.atan(e2)
+    Ce0 = 1.0 / (1.0 + e0 * e0)
+    Ce1 = 1.0 / (1.0 + e1 * e1)
+    Ce2 = 1.0 / (1.0 + e2 * e2)
+    cf = math.cos(th0)
+    Cf0 = cf * cf
+    cf = math.cos(th1)
+    Cf1 = cf * cf
+    cf = math.cos(th2)
+    Cf2 = cf * cf
+    # earth frame: g = k Atan f + Atan e, alpha, bracket of (16)
+    g0 = k2 * th0 / Cf0 + A0
+    g1 = k2 * th1 / Cf1 + A1
+    g2 = k2 * th2 / Cf2 + A2
+    a0 = -th0 - A0 + vd0
+    a1 = -th1 - A1 + vd1
+    a2 = -th2 - A2 + vd2
+    b0 = Ce0 * (-th0 - A0) + Cf0 * (-th0 + A0) - ad0
+    b1 = Ce1 * (-th1 - A1) + Cf1 * (-th1 + A1) - ad1
+    b2 = Ce2 * (-th2 - A2) + Cf2 * (-th2 + A2) - ad2
+    # body frame
+    c = math.cos(psi)
+    s = math.sin(psi)
+    G0 = c * g0 + s * g1
+    G1 = -s * g0 + c * g1
+    be0 = c * a0 + s * a1
+    be1 = -s * a0 + c * a1
+    be2 = a2
+    B0 = c * b0 + s * b1 - be2 * be1  # B + beta_3 S beta
+    B1 = -s * b0 + c * b1 + be2 * be0
+    B2 = b2
+    # control law (16): -G - M_c (B + beta_3 S beta) + C_c(beta) beta + D_c beta
+    q0 = p[P_MC] * be0 + p[P_MC + 1] * be1 + p[P_MC + 2] * be2
+    q1 = p[P_MC + 3] * be0 + p[P_MC + 4] * be1 + p[P_MC + 5] * be2
+    tau0 = (-G0 - (p[P_MC] * B0 + p[P_MC + 1] * B1 + p[P_MC + 2] * B2) - q1 * be2
+            + (p[P_DC] * be0 + p[P_DC + 1] * be1 + p[P_DC + 2] * be2))
+    tau1 = (-G1 - (p[P_MC + 3] * B0 + p[P_MC + 4] * B1 + p[P_MC + 5] * B2) + q0 * be2
+            + (p[P_DC + 3] * be0 + p[P_DC + 4] * be1 + p[P_DC + 5] * be2))
+    tau2 = (-g2 - (p[P_MC + 6] * B0 + p[P_MC + 7] * B1 + p[P_MC + 8] * B2)
+            + q1 * be0 - q0 * be1
+            + (p[P_DC + 6] * be0 + p[P_DC + 7] * be1 + p[P_DC + 8] * be2))
+    return tau0, tau1, tau2, A0, A1, A2, Cf0, Cf1, Cf2, vd0, vd1, vd2, c, s
+
+
+@njit(cache=True)
+def rhs(t: float, y: np.ndarray, p: np.ndarray, tau_w: np.ndarray, dy: np.ndarray) -> None:
+    """Closed-loop derivative ``y' = F(t, y)`` into ``dy``: eqs (1), (16), (12).
+
+    Parameters
+    ----------
+    t : float
+        Time, s.
+    y : ndarray (9,)
+        ``[eta, nu, theta]``.
+    p : ndarray (N_PARAMS,)
+        Packed parameters (module docstring).
+    tau_w : ndarray (3,)
+        Body-frame disturbance of the current segment, N, N, N m.
+    dy : ndarray (9,)
+        Output.
+    """
+    k2 = p[P_K2]
+    u = y[3]
+    v = y[4]
+    r = y[5]
+    th0 = y[6]
+    th1 = y[7]
+    th2 = y[8]
+    tau0, tau1, tau2, A0, A1, A2, Cf0, Cf1, Cf2, vd0, vd1, vd2, c, s = _control_law(
+        t, y[0], y[1], y[2], th0, th1, th2, p
+    )
+    xd = c * u - s * v
+    yd = s * u + c * v
+    # plant (1): M nu' = tau + tau_w - C(nu) nu - D nu
+    m0 = p[P_M] * u + p[P_M + 1] * v + p[P_M + 2] * r
+    m1 = p[P_M + 3] * u + p[P_M + 4] * v + p[P_M + 5] * r
+    f0 = tau0 + tau_w[0] + m1 * r - (p[P_D] * u + p[P_D + 1] * v + p[P_D + 2] * r)
+    f1 = tau1 + tau_w[1] - m0 * r - (p[P_D + 3] * u + p[P_D + 4] * v + p[P_D + 5] * r)
+    f2 = (tau2 + tau_w[2] - (m1 * u - m0 * v)
+          - (p[P_D + 6] * u + p[P_D + 7] * v + p[P_D + 8] * r))
+    dy[0] = xd
+    dy[1] = yd
+    dy[2] = r
+    dy[3] = p[P_MINV] * f0 + p[P_MINV + 1] * f1 + p[P_MINV + 2] * f2
+    dy[4] = p[P_MINV + 3] * f0 + p[P_MINV + 4] * f1 + p[P_MINV + 5] * f2
+    dy[5] = p[P_MINV + 6] * f0 + p[P_MINV + 7] * f1 + p[P_MINV + 8] * f2
+    # filter (12) for theta: theta' = C_f (Atan e - theta) + k2 (Atan e + theta + e')
+    dy[6] = Cf0 * (A0 - th0) + k2 * (A0 + th0 + xd - vd0)
+    dy[7] = Cf1 * (A1 - th1) + k2 * (A1 + th1 + yd - vd1)
+    dy[8] = Cf2 * (A2 - th2) + k2 * (A2 + th2 + r - vd2)
+
+
+@njit(cache=True, inline="always")
+def _coriolis_jacobian(p, off, w0, w1, w2, out):
+    """``out = d(C(w) w)/dw`` (3x3) for ``M = p[off:off + 9]`` (row-major, symmetric).
+
+    ``C(w) w = [-(M w)_2 w_3, (M w)_1 w_3, (M w)_2 w_1 - (M w)_1 w_2]`` (eq 1's
+    Coriolis term, physical sign; 1-based indices).  Used for the plant's
+    ``C(nu) nu`` and the control law's ``C(beta) beta`` in :func:`jacobian`.
+    """
+    m0 = p[off] * w0 + p[off + 1] * w1 + p[off + 2] * w2
+    m1 = p[off + 3] * w0 + p[off + 4] * w1 + p[off + 5] * w2
+    out[0, 0] = -w2 * p[off + 3]
+    out[0, 1] = -w2 * p[off + 4]
+    out[0, 2] = -w2 * p[off + 5] - m1
+    out[1, 0] = w2 * p[off]
+    out[1, 1] = w2 * p[off + 1]
+    out[1, 2] = w2 * p[off + 2] + m0
+    out[2, 0] = w0 * p[off + 3] + m1 - w1 * p[off]
+    out[2, 1] = w0 * p[off + 4] - w1 * p[off + 1] - m0
+    out[2, 2] = w0 * p[off + 5] - w1 * p[off + 2]
+
+
+@njit(cache=True)
+def jacobian(
+    t: float, y: np.ndarray, p: np.ndarray, jac: np.ndarray, work: np.ndarray, dfdt: np.ndarray
+) -> None:
+    """Analytic Jacobian ``dF/dy`` (9, 9) and time derivative ``dF/dt`` (9,) of :func:`rhs`.
+
+    The disturbance is additive in (1) and piecewise constant, so neither
+    depends on it.  ``work`` is scratch space of shape :data:`N_WORK`.
+
+    Derivation: the chain rule through the body-frame form of the module
+    docstring.  ``e_i`` and ``theta_i`` enter ``g_i``, ``alpha_i`` and the
+    bracket ``b_i`` of axis ``i`` only; ``psi`` also rotates every body-frame
+    vector, ``d(J^T w)/dpsi = [W_2, -W_1, 0]`` for ``W = J^T w``; the heading
+    wrap is locally the identity.  With ``K = dtau/dbeta = dC_c(beta)beta/dbeta
+    + D_c - M_c (beta_3 S + (S beta) e_3^T)``,
+    ``dtau = -dG - M_c dB + K dbeta`` and ``dnu' = M^{-1} dtau``.  ``t`` enters
+    through the reference only: ``-dF/de eta_d'``, ``alpha`` (``+eta_d'``),
+    the bracket (``-eta_d''``) and the filter (``-k2 eta_d'``).
+    """
+    k2 = p[P_K2]
+    psi = y[2]
+    u = y[3]
+    v = y[4]
+    r = y[5]
+    c = math.cos(psi)
+    s = math.sin(psi)
+    dG = work[0:3]
+    dbe = work[3:6]
+    dB = work[6:9]
+    K = work[9:12]
+    Q = work[12:15]
+    dtau = work[15:18]  # columns 0-5: d/d(eta, theta); column 6: the e_psi part of psi
+    vd = work[18]
+    ad = work[19]
+    jd = work[20]
+    gv = work[21]
+    av = work[22]
+    bv = work[23]
+    work[0:9, :] = 0.0
+    jac[:, :] = 0.0
+    for i in range(3):
+        amp = p[P_AMP + i]
+        w = p[P_OMEGA + i]
+        arg = w * t + p[P_PHASE + i]
+        sn = math.sin(arg)
+        cs = math.cos(arg)
+        vd[i] = p[P_C1 + i] + amp * w * cs
+        ad[i] = -amp * w * w * sn
+        jd[i] = -amp * w * w * w * cs
+        e = y[i] - (p[P_C0 + i] + p[P_C1 + i] * t + amp * sn)
+        if i == 2:
+            e = e - _TWO_PI * math.floor((e + math.pi) / _TWO_PI)
+        th = y[6 + i]
+        Ae = math.atan(e)
+        Ce = 1.0 / (1.0 + e * e)
+        ct = math.cos(th)
+        Cf = ct * ct
+        s2 = math.sin(2.0 * th)
+        gv[i] = k2 * th / Cf + Ae
+        av[i] = -th - Ae + vd[i]
+        bv[i] = Ce * (-th - Ae) + Cf * (-th + Ae) - ad[i]
+        g_e = Ce
+        g_t = k2 * (1.0 + 2.0 * th * math.tan(th)) / Cf
+        b_e = -2.0 * e * Ce * Ce * (-th - Ae) - Ce * Ce + Cf * Ce
+        b_t = -Ce - s2 * (Ae - th) - Cf
+        # column i of J^T: (c, -s, 0), (s, c, 0), (0, 0, 1)
+        if i == 0:
+            j0, j1, j2 = c, -s, 0.0
+        elif i == 1:
+            j0, j1, j2 = s, c, 0.0
+        else:
+            j0, j1, j2 = 0.0, 0.0, 1.0
+        dG[0, i] = j0 * g_e
+        dG[1, i] = j1 * g_e
+        dG[2, i] = j2 * g_e
+        dG[0, 3 + i] = j0 * g_t
+        dG[1, 3 + i] = j1 * g_t
+        dG[2, 3 + i] = j2 * g_t
+        dbe[0, i] = -j0 * Ce
+        dbe[1, i] = -j1 * Ce
+        dbe[2, i] = -j2 * Ce
+        dbe[0, 3 + i] = -j0
+        dbe[1, 3 + i] = -j1
+        dbe[2, 3 + i] = -j2
+        dB[0, i] = j0 * b_e
+        dB[1, i] = j1 * b_e
+        dB[2, i] = j2 * b_e
+        dB[0, 3 + i] = j0 * b_t
+        dB[1, 3 + i] = j1 * b_t
+        dB[2, 3 + i] = j2 * b_t
+        # filter rows: d theta_i' / d e_i and d theta_i
+        jac[6 + i, i] = (Cf + k2) * Ce
+        jac[6 + i, 6 + i] = -s2 * (Ae - th) - Cf + k2
+    G0 = c * gv[0] + s * gv[1]
+    G1 = -s * gv[0] + c * gv[1]
+    be0 = c * av[0] + s * av[1]
+    be1 = -s * av[0] + c * av[1]
+    be2 = av[2]
+    B0 = c * bv[0] + s * bv[1]
+    B1 = -s * bv[0] + c * bv[1]
+    # K = d tau / d beta: first d(C_c(beta) beta)/d beta
+    _coriolis_jacobian(p, P_MC, be0, be1, be2, K)
+    for a in range(3):
+        mc0 = p[P_MC + 3 * a]
+        mc1 = p[P_MC + 3 * a + 1]
+        K[a, 0] += p[P_DC + 3 * a] - mc1 * be2
+        K[a, 1] += p[P_DC + 3 * a + 1] + mc0 * be2
+        K[a, 2] += p[P_DC + 3 * a + 2] + mc0 * be1 - mc1 * be0
+    # dtau / d(eta, theta) through e and theta
+    for a in range(3):
+        for col in range(6):
+            acc = -dG[a, col]
+            for m in range(3):
+                acc += -p[P_MC + 3 * a + m] * dB[m, col] + K[a, m] * dbe[m, col]
+            dtau[a, col] = acc
+        dtau[a, 6] = dtau[a, 2]
+    # psi also rotates G, beta and B
+    dtau[0, 2] += -G1 - (p[P_MC] * B1 - p[P_MC + 1] * B0) + K[0, 0] * be1 - K[0, 1] * be0
+    dtau[1, 2] += G0 - (p[P_MC + 3] * B1 - p[P_MC + 4] * B0) + K[1, 0] * be1 - K[1, 1] * be0
+    dtau[2, 2] += -(p[P_MC + 6] * B1 - p[P_MC + 7] * B0) + K[2, 0] * be1 - K[2, 1] * be0
+    # d nu' / d(eta, theta) = M^{-1} dtau (plant's M)
+    for a in range(3):
+        for col in range(6):
+            acc = 0.0
+            for m in range(3):
+                acc += p[P_MINV + 3 * a + m] * dtau[m, col]
+            jac[3 + a, col if col < 3 else col + 3] = acc
+    # d nu' / d nu = -M^{-1} (dC(nu)nu/dnu + D)  (plant's M and D)
+    _coriolis_jacobian(p, P_M, u, v, r, Q)
+    for a in range(3):
+        for b in range(3):
+            acc = 0.0
+            for m in range(3):
+                acc -= p[P_MINV + 3 * a + m] * (Q[m, b] + p[P_D + 3 * m + b])
+            jac[3 + a, 3 + b] = acc
+    # kinematics eta' = J(psi) nu, and the filter's k2 e' term
+    xd = c * u - s * v
+    yd = s * u + c * v
+    jac[0, 2] = -yd
+    jac[1, 2] = xd
+    jac[0, 3] = c
+    jac[0, 4] = -s
+    jac[1, 3] = s
+    jac[1, 4] = c
+    jac[2, 5] = 1.0
+    jac[6, 2] = -k2 * yd
+    jac[7, 2] = k2 * xd
+    jac[6, 3] = k2 * c
+    jac[6, 4] = -k2 * s
+    jac[7, 3] = k2 * s
+    jac[7, 4] = k2 * c
+    jac[8, 5] = k2
+    # dF/dt
+    ax0 = c * ad[0] + s * ad[1]
+    ax1 = -s * ad[0] + c * ad[1]
+    jx0 = c * jd[0] + s * jd[1]
+    jx1 = -s * jd[0] + c * jd[1]
+    for a in range(3):
+        w_a = (K[a, 0] * ax0 + K[a, 1] * ax1 + K[a, 2] * ad[2]
+               + p[P_MC + 3 * a] * jx0 + p[P_MC + 3 * a + 1] * jx1 + p[P_MC + 3 * a + 2] * jd[2])
+        Q[a, 0] = w_a - (dtau[a, 0] * vd[0] + dtau[a, 1] * vd[1] + dtau[a, 6] * vd[2])
+    dfdt[0] = 0.0
+    dfdt[1] = 0.0
+    dfdt[2] = 0.0
+    for a in range(3):
+        dfdt[3 + a] = (p[P_MINV + 3 * a] * Q[0, 0] + p[P_MINV + 3 * a + 1] * Q[1, 0]
+                       + p[P_MINV + 3 * a + 2] * Q[2, 0])
+        dfdt[6 + a] = -jac[6 + a, a] * vd[a] - k2 * ad[a]
+
+
+@njit(cache=True)
+def controller_step(
+    t: float, eta: np.ndarray, theta: np.ndarray, p: np.ndarray, tau: np.ndarray
+) -> None:
+    """Body-frame command ``tau`` of control law (16), corrected, into ``tau`` (3,).
+
+    Uses only the measured pose ``eta``, the filter variable ``theta = Atan f``
+    and the reference at ``t``: no velocity (the output-feedback property).
+    The same arithmetic as in :func:`rhs` (both inline :func:`_control_law`).
+    """
+    tau0, tau1, tau2 = _control_law(t, eta[0], eta[1], eta[2], theta[0], theta[1], theta[2],
+                                    p)[:3]
+    tau[0] = tau0
+    tau[1] = tau1
+    tau[2] = tau2
+
+
+STATUS_OK = 0
+STATUS_FILTER_SINGULAR = 1
+STATUS_DIVERGED = 2
+STATUS_SOLVER_FAILED = 3
+
+# options vector layout (see shiptrack.sim.compiled.params.pack_options)
+O_RTOL = 0
+O_ATOL = 1
+O_MAX_STEP = 2
+O_BOUND = 3
+O_FIRST_STEP = 4
+O_MAX_STEPS = 5
+O_T_STAT = 6
+N_OPTIONS = 7
+
+# stats vector layout (int64)
+S_NFEV = 0
+S_NJEV = 1
+S_NLU = 2
+S_NSTEP = 3
+S_NACCEPT = 4
+S_NREJECT = 5
+S_NSEG = 6
+S_NOUT = 7
+N_STATS = 8
+#: Names of the counters in ``stats``, in order.
+STAT_NAMES = ("nfev", "njev", "nlu", "nsteps", "naccept", "nreject", "segments", "samples")
+
+SINGULAR_MARGIN = 1e-6
+_HALF_PI = 0.5 * math.pi
+_EPS = float(np.finfo(np.float64).eps)
+
+# Radau IIA (order 5) constants, as in scipy.integrate._ivp.radau
+_S6 = 6.0 ** 0.5
+_C = np.array([(4.0 - _S6) / 10.0, (4.0 + _S6) / 10.0, 1.0])
+_E = np.array([-13.0 - 7.0 * _S6, -13.0 + 7.0 * _S6, -1.0]) / 3.0
+_MU_REAL = 3.0 + 3.0 ** (2.0 / 3.0) - 3.0 ** (1.0 / 3.0)
+_MU_COMPLEX = (3.0 + 0.5 * (3.0 ** (1.0 / 3.0) - 3.0 ** (2.0 / 3.0))) - 0.5j * (
+    3.0 ** (5.0 / 6.0) + 3.0 ** (7.0 / 6.0)
+)
+_T = np.array(
+    [
+        [0.09443876248897524, -0.14125529502095421, 0.03002919410514742],
+        [0.25021312296533332, 0.20412935229379994, -0.38294211275726192],
+        [1.0, 1.0, 0.0],
+    ]
+)
+_TI = np.array(
+    [
+        [4.17871859155190428, 0.32768282076106237, 0.52337644549944951],
+        [-4.17871859155190428, -0.32768282076106237, 0.47662355450055044],
+        [0.50287263494578682, -2.57192694985560522, 0.59603920482822492],
+    ]
+)
+# dense output: y(t_old + x h) = y_old + Z^T P [x, x^2, x^3]
+_P = np.array(
+    [
+        [13.0 / 3.0 + 7.0 * _S6 / 3.0, -23.0 / 3.0 - 22.0 * _S6 / 3.0, 10.0 / 3.0 + 5.0 * _S6],
+        [13.0 / 3.0 - 7.0 * _S6 / 3.0, -23.0 / 3.0 + 22.0 * _S6 / 3.0, 10.0 / 3.0 - 5.0 * _S6],
+        [1.0 / 3.0, -8.0 / 3.0, 10.0 / 3.0],
+    ]
+)
+_NEWTON_MAXITER = 7
+_MIN_FACTOR = 0.2  # largest decrease of h per rejection
+_MAX_FACTOR = 10.0  # largest increase of h per step
+_THET = 1e-2  # recompute J when the Newton contraction rate exceeds this
+_CONFIRM_RETRIES = 3  # an event is retried with 10x, 100x, 1000x smaller steps
+
+
+@njit(cache=True)
+def _lu_factor(A, piv) -> bool:
+    """In-place LU with partial pivoting (real or complex); False if singular.
+
+    The diagonal of ``U`` is stored inverted, so that :func:`_lu_solve` multiplies.
+    """
+    n = A.shape[0]
+    for k in range(n):
+        m = k
+        amax = abs(A[k, k])
+        for i in range(k + 1, n):
+            a = abs(A[i, k])
+            if a > amax:
+                amax = a
+                m = i
+        piv[k] = m
+        if amax == 0.0:
+            return False
+        if m != k:
+            for j in range(n):
+                tmp = A[k, j]
+                A[k, j] = A[m, j]
+                A[m, j] = tmp
+        inv = 1.0 / A[k, k]
+        for i in range(k + 1, n):
+            lik = A[i, k] * inv
+            A[i, k] = lik
+            for j in range(k + 1, n):
+                A[i, j] -= lik * A[k, j]
+        A[k, k] = inv
+    return True
+
+
+@njit(cache=True)
+def _lu_solve(LU, piv, b) -> None:
+    """Solve ``A x = b`` in place from :func:`_lu_factor`'s output."""
+    n = LU.shape[0]
+    for k in range(n):
+        m = piv[k]
+        if m != k:
+            tmp = b[k]
+            b[k] = b[m]
+            b[m] = tmp
+    for i in range(1, n):
+        acc = b[i]
+        for j in range(i):
+            acc -= LU[i, j] * b[j]
+        b[i] = acc
+    for i in range(n - 1, -1, -1):
+        acc = b[i]
+        for j in range(i + 1, n):
+            acc -= LU[i, j] * b[j]
+        b[i] = acc * LU[i, i]
+
+
+@njit(cache=True)
+def _event(t, y, p, bound, which) -> float:
+    """Event function ``which`` of :mod:`shiptrack.sim.continuous`: 0 singular, 1 diverged."""
+    if which == 0:
+        return (_HALF_PI - SINGULAR_MARGIN) - max(abs(y[6]), abs(y[7]), abs(y[8]))
+    ex = abs(y[0] - (p[P_C0] + p[P_C1] * t + p[P_AMP] * math.sin(p[P_OMEGA] * t + p[P_PHASE])))
+    ey = abs(y[1] - (p[P_C0 + 1] + p[P_C1 + 1] * t
+                     + p[P_AMP + 1] * math.sin(p[P_OMEGA + 1] * t + p[P_PHASE + 1])))
+    return bound - max(ex, ey)
+
+
+@njit(cache=True)
+def _track(t, y, p, err_max) -> None:
+    """Update the running maxima of ``|e_i|`` (heading wrapped) with the sample ``(t, y)``."""
+    for i in range(3):
+        e = y[i] - (p[P_C0 + i] + p[P_C1 + i] * t
+                    + p[P_AMP + i] * math.sin(p[P_OMEGA + i] * t + p[P_PHASE + i]))
+        if i == 2:
+            e = e - _TWO_PI * math.floor((e + math.pi) / _TWO_PI)
+        if abs(e) > err_max[i]:
+            err_max[i] = abs(e)
+
+
+@njit(cache=True)
+def integrate(y0, p, breaks, forces, n_seg, grid, opts, out_t, out_y, stats_out, err_out,
+              store) -> int:
+    """Integrate the closed loop from ``breaks[0]`` to ``breaks[n_seg]``.
+
+    Parameters
+    ----------
+    y0 : ndarray (9,)
+        Initial state ``[eta, nu, theta]``.
+    p : ndarray (N_PARAMS,)
+        Packed parameters (:mod:`shiptrack.sim.compiled.kernels`).
+    breaks : ndarray (>= n_seg + 1,)
+        Disturbance breakpoints, s, increasing.
+    forces : ndarray (>= n_seg, 3)
+        Body-frame force on each segment.
+    n_seg : int
+        Number of segments used (the arrays may be padded).
+    grid : ndarray (m,)
+        Output times, increasing, within ``[breaks[0], breaks[n_seg]]``.
+    opts : ndarray (N_OPTIONS,)
+        ``[rtol, atol, max_step, divergence_bound, first_step (0: auto),
+        max_steps, t_stat]`` (:func:`shiptrack.sim.compiled.params.pack_options`).
+    out_t, out_y : ndarray (m + 1,), (m + 1, 9)
+        Samples when ``store``: ``t = breaks[0]``, the grid times after it, and
+        the event time if an event ended the run.  Without ``store`` only row
+        0 is used; it ends as the last sample.
+    stats_out : ndarray of int64 (N_STATS,)
+        Counters, incremented (:data:`STAT_NAMES`).
+    err_out : ndarray (3,)
+        Running maxima of ``|e_i|`` (heading wrapped) over the samples at
+        ``t >= t_stat``, updated in place when ``t_stat`` is finite.
+    store : bool
+        Keep every sample, or only the last.
+
+    Returns
+    -------
+    int
+        ``STATUS_OK``, ``STATUS_FILTER_SINGULAR``, ``STATUS_DIVERGED`` or
+        ``STATUS_SOLVER_FAILED``.
+    """
+    n = N_STATE
+    # RADAU5 maps the user tolerances onto its third-order error estimate
+    rtol = 0.1 * opts[O_RTOL] ** (2.0 / 3.0)
+    atol = rtol * opts[O_ATOL] / opts[O_RTOL]
+    max_step = opts[O_MAX_STEP]
+    bound = opts[O_BOUND]
+    max_steps = int(opts[O_MAX_STEPS])
+    t_stat = opts[O_T_STAT]
+    track = t_stat < math.inf
+    newton_tol = max(10.0 * _EPS / rtol, min(0.03, math.sqrt(rtol)))
+
+    # counters and maxima are kept locally and written once at the end: in a
+    # parallel batch, neighbouring runs' output rows share cache lines
+    stats = np.zeros(N_STATS, dtype=np.int64)
+    err_max = err_out.copy()
+    y = y0.copy()
+    y_new = np.empty(n)
+    y_old = np.empty(n)
+    f = np.empty(n)
+    ytmp = np.empty(n)
+    ftmp = np.empty(n)
+    scale = np.empty(n)
+    err_v = np.empty(n)
+    Z = np.zeros((3, n))
+    W = np.empty((3, n))
+    F = np.empty((3, n))
+    Qd = np.zeros((n, 3))
+    J = np.empty((n, n))
+    jwork = np.empty(N_WORK)
+    dfdt = np.empty(n)
+    LUr = np.empty((n, n))
+    LUc = np.empty((n, n), dtype=np.complex128)
+    pivr = np.empty(n, dtype=np.int64)
+    pivc = np.empty(n, dtype=np.int64)
+    wr = np.empty(n)
+    wc = np.empty(n, dtype=np.complex128)
+
+    seg = 0
+    t = breaks[0]
+    t_end_seg = breaks[1]
+    tau_w = forces[0]
+    stats[S_NSEG] += 1
+    rhs(t, y, p, tau_w, f)
+    stats[S_NFEV] += 1
+    jacobian(t, y, p, J, jwork, dfdt)
+    stats[S_NJEV] += 1
+    current_jac = True
+
+    # first sample
+    out_t[0] = t
+    for i in range(n):
+        out_y[0, i] = y[i]
+    k_out = 1
+    if track and t >= t_stat:
+        _track(t, y, p, err_max)
+    m = grid.shape[0]
+    gi = 0
+    while gi < m and grid[gi] <= t:
+        gi += 1
+
+    # initial step (Hairer, Norsett and Wanner I, sec. II.4)
+    h_abs = opts[O_FIRST_STEP]
+    if h_abs <= 0.0:
+        d0 = 0.0
+        d1 = 0.0
+        for i in range(n):
+            sc = atol + abs(y[i]) * rtol
+            d0 += (y[i] / sc) ** 2
+            d1 += (f[i] / sc) ** 2
+        d0 = math.sqrt(d0 / n)
+        d1 = math.sqrt(d1 / n)
+        h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+        for i in range(n):
+            ytmp[i] = y[i] + h0 * f[i]
+        rhs(t + h0, ytmp, p, tau_w, ftmp)
+        stats[S_NFEV] += 1
+        d2 = 0.0
+        for i in range(n):
+            sc = atol + abs(y[i]) * rtol
+            d2 += ((ftmp[i] - f[i]) / sc) ** 2
+        d2 = math.sqrt(d2 / n) / h0
+        if max(d1, d2) <= 1e-15:
+            h1 = max(1e-6, h0 * 1e-3)
+        else:
+            h1 = (0.01 / max(d1, d2)) ** (1.0 / 6.0)
+        h_abs = min(100.0 * h0, h1)
+
+    h_old = -1.0
+    err_old = -1.0
+    faccon = 1.0
+    have_sol = False
+    if _event(t, y, p, bound, 1) < 0.0:
+        # as shiptrack.sim.continuous: an initial position error beyond the bound ends the run
+        t_end_seg = t
+        n_seg = 0
+    h_sol = 1.0
+    t_old = t
+    lu_ok = False
+    h_lu = 0.0
+    status = STATUS_OK if n_seg > 0 else STATUS_DIVERGED
+    n_confirm = 0
+    t_confirm = -math.inf
+    min_step = 0.0
+
+    while status == STATUS_OK:
+        # ---- segment bookkeeping ---------------------------------------------
+        if t >= t_end_seg:
+            if seg >= n_seg - 1:
+                break
+            seg += 1
+            t_end_seg = breaks[seg + 1]
+            tau_w = forces[seg]
+            stats[S_NSEG] += 1
+            if t_end_seg <= t:
+                continue
+            rhs(t, y, p, tau_w, f)
+            stats[S_NFEV] += 1
+        if stats[S_NSTEP] >= max_steps:
+            status = STATUS_SOLVER_FAILED
+            break
+
+        # ---- one step, with rejections ---------------------------------------
+        min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
+        if h_abs > max_step:
+            h_abs = max_step
+            h_old = -1.0
+        elif h_abs < min_step:
+            h_abs = min_step
+            h_old = -1.0
+        rejected = False
+        failed = False
+        clipped = False
+        h_want = h_abs
+        n_iter = 0
+        rate = 0.0
+        err = 0.0
+        h = h_abs
+        t_new = t
+        safety = 0.9
+        while True:
+            if h_abs < min_step:
+                failed = True
+                break
+            h_want = h_abs
+            t_new = t + h_abs
+            clipped = t_new >= t_end_seg
+            if clipped:
+                t_new = t_end_seg
+            h = t_new - t
+            h_abs = h
+            stats[S_NSTEP] += 1
+            for i in range(n):
+                scale[i] = atol + abs(y[i]) * rtol
+            faccon = max(faccon, _EPS) ** 0.8
+            converged = False
+            while True:
+                # Newton start: extrapolate the last collocation polynomial
+                if have_sol:
+                    for st in range(3):
+                        x = 1.0 + _C[st] * h / h_sol
+                        x2 = x * x
+                        x3 = x2 * x
+                        for i in range(n):
+                            Z[st, i] = (y_old[i] + Qd[i, 0] * x + Qd[i, 1] * x2
+                                        + Qd[i, 2] * x3) - y[i]
+                else:
+                    Z[:, :] = 0.0
+                if not lu_ok or h != h_lu:
+                    mr = _MU_REAL / h
+                    mc = _MU_COMPLEX / h
+                    for i in range(n):
+                        for j in range(n):
+                            LUr[i, j] = -J[i, j]
+                            LUc[i, j] = -J[i, j]
+                        LUr[i, i] += mr
+                        LUc[i, i] += mc
+                    stats[S_NLU] += 1
+                    if not (_lu_factor(LUr, pivr) and _lu_factor(LUc, pivc)):
+                        lu_ok = False
+                        break
+                    lu_ok = True
+                    h_lu = h
+                # simplified Newton iterations on the transformed system W = TI Z
+                mr = _MU_REAL / h
+                mc = _MU_COMPLEX / h
+                for st in range(3):
+                    for i in range(n):
+                        W[st, i] = (_TI[st, 0] * Z[0, i] + _TI[st, 1] * Z[1, i]
+                                    + _TI[st, 2] * Z[2, i])
+                dw_old = 0.0
+                rate = 0.0
+                n_iter = 0
+                for k in range(_NEWTON_MAXITER):
+                    n_iter = k + 1
+                    finite = True
+                    for st in range(3):
+                        for i in range(n):
+                            ytmp[i] = y[i] + Z[st, i]
+                        rhs(t + _C[st] * h, ytmp, p, tau_w, F[st])
+                        for i in range(n):
+                            if not math.isfinite(F[st, i]):
+                                finite = False
+                    stats[S_NFEV] += 3
+                    if not finite:
+                        break
+                    for i in range(n):
+                        f0 = F[0, i]
+                        f1 = F[1, i]
+                        f2 = F[2, i]
+                        wr[i] = _TI[0, 0] * f0 + _TI[0, 1] * f1 + _TI[0, 2] * f2 - mr * W[0, i]
+                        wc[i] = ((_TI[1, 0] * f0 + _TI[1, 1] * f1 + _TI[1, 2] * f2)
+                                 + 1j * (_TI[2, 0] * f0 + _TI[2, 1] * f1 + _TI[2, 2] * f2)
+                                 - mc * (W[1, i] + 1j * W[2, i]))
+                    _lu_solve(LUr, pivr, wr)
+                    _lu_solve(LUc, pivc, wc)
+                    acc = 0.0
+                    for i in range(n):
+                        q0 = wr[i] / scale[i]
+                        q1 = wc[i].real / scale[i]
+                        q2 = wc[i].imag / scale[i]
+                        acc += q0 * q0 + q1 * q1 + q2 * q2
+                    dw = math.sqrt(acc / (3 * n))
+                    if k > 0:
+                        rate = dw / dw_old
+                        if rate >= 1.0:
+                            break
+                        faccon = rate / (1.0 - rate)
+                        if rate ** (_NEWTON_MAXITER - 1 - k) / (1.0 - rate) * dw > newton_tol:
+                            break
+                    for i in range(n):
+                        W[0, i] += wr[i]
+                        W[1, i] += wc[i].real
+                        W[2, i] += wc[i].imag
+                    for st in range(3):
+                        for i in range(n):
+                            Z[st, i] = (_T[st, 0] * W[0, i] + _T[st, 1] * W[1, i]
+                                        + _T[st, 2] * W[2, i])
+                    if dw == 0.0 or faccon * dw <= newton_tol:
+                        converged = True
+                        break
+                    dw_old = dw
+                if converged or current_jac:
+                    break
+                jacobian(t, y, p, J, jwork, dfdt)
+                stats[S_NJEV] += 1
+                current_jac = True
+                lu_ok = False
+            if not converged:
+                h_abs = 0.5 * h
+                lu_ok = False
+                faccon = 1.0
+                stats[S_NREJECT] += 1
+                continue
+            # error estimate (RADAU5): (mu_r/h I - J)^{-1} (f + Z^T E / h)
+            for i in range(n):
+                y_new[i] = y[i] + Z[2, i]
+                ze = (_E[0] * Z[0, i] + _E[1] * Z[1, i] + _E[2] * Z[2, i]) / h
+                ftmp[i] = ze
+                err_v[i] = f[i] + ze
+                scale[i] = atol + max(abs(y[i]), abs(y_new[i])) * rtol
+            _lu_solve(LUr, pivr, err_v)
+            acc = 0.0
+            for i in range(n):
+                q = err_v[i] / scale[i]
+                acc += q * q
+            err = math.sqrt(acc / n)
+            if rejected and err > 1.0:
+                for i in range(n):
+                    ytmp[i] = y[i] + err_v[i]
+                rhs(t, ytmp, p, tau_w, err_v)
+                stats[S_NFEV] += 1
+                for i in range(n):
+                    err_v[i] += ftmp[i]
+                _lu_solve(LUr, pivr, err_v)
+                acc = 0.0
+                for i in range(n):
+                    q = err_v[i] / scale[i]
+                    acc += q * q
+                err = math.sqrt(acc / n)
+            safety = 0.9 * (2 * _NEWTON_MAXITER + 1) / (2 * _NEWTON_MAXITER + n_iter)
+            if err > 1.0 or not math.isfinite(err):
+                if math.isfinite(err):
+                    fac = err ** -0.25
+                    if h_old > 0.0:
+                        fac *= min(1.0, h / h_old * (err_old / err) ** 0.25)
+                    h_abs = h * max(_MIN_FACTOR, safety * fac)
+                else:
+                    h_abs = h * _MIN_FACTOR
+                rejected = True
+                stats[S_NREJECT] += 1
+                continue
+            break
+        if failed:
+            status = STATUS_SOLVER_FAILED
+            break
+
+        # ---- accepted ---------------------------------------------------------
+        stats[S_NACCEPT] += 1
+        recompute_jac = n_iter > 2 and rate > _THET
+        if err == 0.0:
+            factor = _MAX_FACTOR
+        else:
+            factor = err ** -0.25
+            if h_old > 0.0:
+                factor *= min(1.0, h / h_old * (err_old / err) ** 0.25)
+            factor = min(_MAX_FACTOR, safety * factor)
+        if rejected:
+            factor = min(1.0, factor)
+        if not recompute_jac and 1.0 <= factor < 1.2:
+            factor = 1.0
+        h_next = h * factor
+        if clipped:
+            # landed on a breakpoint: go on with the step size from before the clip
+            h_next = max(h_next, h_want)
+            h_old = -1.0
+        else:
+            h_old = h
+            err_old = max(err, 1e-2)
+        t_old = t
+        for i in range(n):
+            y_old[i] = y[i]
+            for cc in range(3):
+                Qd[i, cc] = _P[0, cc] * Z[0, i] + _P[1, cc] * Z[1, i] + _P[2, cc] * Z[2, i]
+            y[i] = y_new[i]
+        h_sol = h
+        have_sol = True
+        t = t_new
+        rhs(t, y, p, tau_w, f)
+        stats[S_NFEV] += 1
+        if recompute_jac:
+            jacobian(t, y, p, J, jwork, dfdt)
+            stats[S_NJEV] += 1
+            current_jac = True
+            lu_ok = False
+        else:
+            current_jac = False
+        h_abs = h_next
+
+        # ---- events -------------------------------------------------------------
+        which = -1
+        t_ev = math.inf
+        for ev in range(2):
+            g = _event(t, y, p, bound, ev)
+            if g <= 0.0 or not math.isfinite(g):
+                lo = 0.0
+                hi = 1.0
+                for _ in range(80):
+                    mid = 0.5 * (lo + hi)
+                    x2 = mid * mid
+                    for i in range(n):
+                        ytmp[i] = y_old[i] + Qd[i, 0] * mid + Qd[i, 1] * x2 + Qd[i, 2] * x2 * mid
+                    if _event(t_old + mid * h, ytmp, p, bound, ev) > 0.0:
+                        lo = mid
+                    else:
+                        hi = mid
+                    if (hi - lo) * h <= 4.0 * _EPS * max(1.0, abs(t_old)):
+                        break
+                if t_old + hi * h < t_ev:
+                    t_ev = t_old + hi * h
+                    which = ev
+        if which >= 0 and n_confirm < _CONFIRM_RETRIES and h > 1e3 * min_step:
+            # confirm an event with smaller steps before ending the run: a large
+            # step through a stiff transient can overshoot |theta| -> pi/2
+            n_confirm += 1
+            t_confirm = t_ev
+            t = t_old
+            for i in range(n):
+                y[i] = y_old[i]
+            rhs(t, y, p, tau_w, f)
+            stats[S_NFEV] += 1
+            have_sol = False
+            lu_ok = False
+            current_jac = False
+            h_old = -1.0
+            h_abs = 0.1 * h
+            continue
+        if which < 0 and t > t_confirm:
+            n_confirm = 0
+
+        # ---- outputs ------------------------------------------------------------
+        t_lim = t if which < 0 else t_ev
+        while gi < m and grid[gi] <= t_lim:
+            tg = grid[gi]
+            gi += 1
+            row = k_out if store else 0
+            out_t[row] = tg
+            if tg == t:
+                for i in range(n):
+                    out_y[row, i] = y[i]
+            else:
+                x = (tg - t_old) / h
+                x2 = x * x
+                x3 = x2 * x
+                for i in range(n):
+                    out_y[row, i] = y_old[i] + Qd[i, 0] * x + Qd[i, 1] * x2 + Qd[i, 2] * x3
+            if track and tg >= t_stat:
+                _track(tg, out_y[row], p, err_max)
+            k_out += 1
+        if which >= 0:
+            row = k_out if store else 0
+            if not (store and out_t[k_out - 1] == t_ev):
+                x = (t_ev - t_old) / h
+                x2 = x * x
+                x3 = x2 * x
+                out_t[row] = t_ev
+                for i in range(n):
+                    out_y[row, i] = y_old[i] + Qd[i, 0] * x + Qd[i, 1] * x2 + Qd[i, 2] * x3
+                if track and t_ev >= t_stat:
+                    _track(t_ev, out_y[row], p, err_max)
+                k_out += 1
+            status = STATUS_FILTER_SINGULAR if which == 0 else STATUS_DIVERGED
+            break
+        finite = True
+        for i in range(n):
+            if not math.isfinite(y[i]):
+                finite = False
+        if not finite:
+            t = t_old
+            for i in range(n):
+                y[i] = y_old[i]
+            status = STATUS_SOLVER_FAILED
+            break
+
+    if status == STATUS_SOLVER_FAILED and math.isfinite(t):
+        # the last good state as the final sample
+        row = k_out if store else 0
+        if not (store and out_t[k_out - 1] == t):
+            out_t[row] = t
+            for i in range(n):
+                out_y[row, i] = y[i]
+            k_out += 1
+    stats[S_NOUT] = k_out if store else 1
+    for i in range(N_STATS - 1):
+        stats_out[i] += stats[i]
+    stats_out[S_NOUT] = stats[S_NOUT]
+    for i in range(3):
+        err_out[i] = err_max[i]
+    return status
+
+
+@njit(cache=True, parallel=True)
+def integrate_many(y0, p, breaks, forces, nseg, grid, opts, out_t, out_y, stats, err_max, status,
+                   store) -> None:
+    """:func:`integrate` for N independent runs, in parallel (``prange`` over runs).
+
+    Every array has one leading row per run and is preallocated by the caller
+    (:func:`shiptrack.sim.compiled.batch.run_packed`); ``status[i]`` receives run
+    ``i``'s status code.
+    """
+    for i in prange(y0.shape[0]):
+        status[i] = integrate(
+            y0[i], p[i], breaks[i], forces[i], nseg[i], grid, opts[i], out_t[i], out_y[i],
+            stats[i], err_max[i], store,
+        )

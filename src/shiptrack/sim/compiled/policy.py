@@ -1,0 +1,221 @@
+"""When the compiled path runs: coverage, the compile marker, and ``engine = "auto"``.
+
+Pure Python: importing this module does not import numba, so a run that is
+going to use the reference simulator (cold cache, or a scenario the compiled
+path does not cover) never pays numba's import and cache-loading time (about
+0.3-0.5 s).
+
+The marker is a small file written after the kernels are compiled into
+numba's cache (:func:`mark_compiled`).  Its name hashes everything that
+invalidates numba's cache (the kernels' source stamp, numba's install, the
+Python version, ``NUMBA_CACHE_DIR``), so a stale marker is never trusted; when
+it exists, :func:`compiled` still asks numba's own cache
+(:func:`shiptrack.sim.compiled.api.is_compiled`) before saying yes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from shiptrack.io.scenario import Scenario
+
+__all__ = [
+    "unsupported", "compiled", "mark_compiled", "marker_path", "compiling",
+    "release_compile_lock", "compile_in_background", "compile_if_missing",
+]
+
+
+def unsupported(scenario: Scenario) -> str | None:
+    """Why the fast path cannot run ``scenario``, or None when it can.
+
+    The fast path covers the continuous closed loop of :func:`shiptrack.simulate`
+    with a :class:`~shiptrack.world.reference.Sinusoid` or
+    :class:`~shiptrack.world.reference.Line` reference and any piecewise-constant
+    disturbance; not the sampled-data loop (``scenario.sampled``), and not the
+    reference engine's own options (a ``solve_ivp`` method other than the
+    default BDF, the literal ``xi`` filter form).
+    """
+    from shiptrack.world.reference import Line, Sinusoid
+
+    if getattr(scenario, "sampled", None) is not None:
+        return "the sampled-data loop (scenario.sampled) is not compiled; use shiptrack.simulate"
+    if type(scenario.reference) not in (Sinusoid, Line):
+        # Exact types: the compiled path re-implements these two references, so a
+        # subclass with its own evaluate() must run on the reference engine.
+        return (
+            "the fast path supports Sinusoid and Line references, got "
+            f"{type(scenario.reference).__name__}"
+        )
+    opts = scenario.options
+    if opts.method != "BDF":
+        return (
+            f"options.method = {opts.method!r} selects a solve_ivp method of the reference "
+            'engine; the fast path has its own Radau IIA integrator (leave method = "BDF")'
+        )
+    if opts.filter_form == "xi":
+        return (
+            'options.filter_form = "xi" (the literal filter 25) is on the reference engine '
+            'only; the fast path integrates the theta form ("auto" or "theta")'
+        )
+    return None
+
+
+def _stamp(path: str | None) -> str:
+    if path is None:
+        return "-"
+    st = os.stat(path)
+    return f"{path}:{st.st_mtime_ns}:{st.st_size}"
+
+
+def marker_path() -> Path | None:
+    """Where the compile marker lives, or None when there is no writable place.
+
+    Beside numba's own cache: inside ``NUMBA_CACHE_DIR`` when it is set, else
+    in ``shiptrack/fast/__pycache__`` (numba's in-tree cache), else in the
+    user cache directory (``$XDG_CACHE_HOME/shiptrack`` or ``~/.cache/shiptrack``).
+    """
+    kernels = importlib.util.find_spec("shiptrack.sim.compiled.kernels")
+    numba = importlib.util.find_spec("numba")
+    if kernels is None or numba is None or kernels.origin is None:
+        return None
+    cache_dir = os.environ.get("NUMBA_CACHE_DIR", "")
+    key = "|".join((_stamp(kernels.origin), _stamp(numba.origin), sys.version, cache_dir))
+    name = f"shiptrack-compiled-{hashlib.sha256(key.encode()).hexdigest()[:20]}"
+    if cache_dir:
+        candidates = [Path(cache_dir)]
+    else:
+        xdg = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+        candidates = [Path(kernels.origin).parent / "__pycache__", Path(xdg) / "shiptrack"]
+    for directory in candidates:
+        probe = directory if directory.exists() else directory.parent
+        if os.access(probe, os.W_OK):
+            return directory / name
+    return None
+
+
+def mark_compiled() -> None:
+    """Record that the kernels are in numba's cache (after a compile or a cache load)."""
+    path = marker_path()
+    if path is None:
+        return
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.touch()
+    except OSError:
+        pass  # no marker: compiled() then asks numba's cache every time
+
+
+def compiled() -> bool:
+    """True when the compiled integrator is in numba's on-disk cache.
+
+    Without a marker (:func:`marker_path`) this answers False without
+    importing numba; with one it confirms with
+    :func:`shiptrack.sim.compiled.api.is_compiled`.  Where no marker can be written it
+    always asks numba.
+    """
+    if importlib.util.find_spec("numba") is None:
+        return False
+    path = marker_path()
+    if path is not None and not path.exists():
+        return False
+    from shiptrack.sim.compiled import api
+
+    return api.is_compiled()
+
+
+#: A compile lock older than this is stale (a compile takes about 12 s).
+_LOCK_MAX_AGE_S = 600.0
+
+
+def _lock_path() -> Path | None:
+    marker = marker_path()
+    return None if marker is None else marker.with_name(marker.name + ".compiling")
+
+
+def _lock_pid(lock: Path | None) -> int | None:
+    """The pid in a compile lock younger than ``_LOCK_MAX_AGE_S``, else None."""
+    if lock is None:
+        return None
+    try:
+        pid = int(lock.read_text().strip() or 0)
+        age = time.time() - lock.stat().st_mtime
+    except (OSError, ValueError):
+        return None
+    if pid <= 0 or age > _LOCK_MAX_AGE_S:  # a crashed compiler's pid may be reused
+        return None
+    return pid
+
+
+def release_compile_lock(pid: int) -> None:
+    """Remove the compile lock if process ``pid`` holds it (the compiler, when done)."""
+    lock = _lock_path()
+    if lock is not None and _lock_pid(lock) == pid:
+        try:
+            lock.unlink()
+        except OSError:
+            pass
+
+
+def compiling() -> bool:
+    """True while a compiler started by :func:`compile_in_background` is still running."""
+    pid = _lock_pid(_lock_path())
+    if pid is None:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    except OSError:
+        return False
+    return True
+
+
+def compile_in_background() -> subprocess.Popen | None:
+    """Compile the kernels into numba's cache in a detached child process.
+
+    The child runs ``python -m shiptrack.sim.compiled.compile --quiet``
+    (:func:`shiptrack.sim.compiled.api.warm_up`, then :func:`mark_compiled`) and
+    exits; the caller does not wait for it.  Returns None, starting nothing,
+    while an earlier one is still compiling (its pid is kept beside the marker).
+    """
+    if compiling():
+        return None
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "shiptrack.sim.compiled.compile", "--quiet"],
+        stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    lock = _lock_path()
+    if lock is not None:
+        try:
+            lock.parent.mkdir(parents=True, exist_ok=True)
+            lock.write_text(f"{proc.pid}\n")
+        except OSError:
+            pass
+    return proc
+
+
+def compile_if_missing(scenario: Scenario) -> bool:
+    """Start :func:`compile_in_background` when ``scenario`` could use a cold fast path.
+
+    ``shiptrack run`` calls this after it has written its outputs, so the
+    first run after install does not share the CPU with the compiler.  Does
+    nothing (returns False) when numba is missing, the scenario is not covered
+    (:func:`unsupported`), the kernels are already compiled, a compiler is
+    already running, or ``SHIPTRACK_NO_BACKGROUND_COMPILE`` is set.
+    """
+    if (os.environ.get("SHIPTRACK_NO_BACKGROUND_COMPILE")
+            or importlib.util.find_spec("numba") is None
+            or unsupported(scenario) is not None or compiled()):
+        return False
+    return compile_in_background() is not None

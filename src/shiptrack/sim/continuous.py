@@ -1,0 +1,319 @@
+"""Closed-loop simulation: plant (1), controller (16), filter (12) or (24)-(25).
+
+:func:`simulate_reference` integrates the closed loop with ``scipy.integrate.solve_ivp``
+over each constant segment of the disturbance and returns a
+:class:`~shiptrack.sim.result.SimulationResult`.  It never raises for a run that
+goes wrong: divergence, filter singularity and solver failure end the run with
+a status and a message.
+
+State vector ``y = [eta (3), nu (3), z (3)]`` where ``z`` is the filter state in
+the realisation chosen by ``filter_form``:
+
+* ``"theta"``: ``z = theta = Atan(f)``, driven by ``theta' = theta'(e, e')``.
+  Well conditioned at any ``k2``.  For output feedback this is the change of
+  variables ``theta = xi + k2 e`` of eq (24): the same trajectory, since
+  ``xi' = theta' - k2 e'`` is exactly eq (25).  ``xi`` is reported from it.
+* ``"xi"``: ``z = xi`` of eq (25), the literal output-feedback filter, which
+  uses no velocity at all.  At large ``|k2|``, ``xi ~ -k2 e`` is huge while
+  ``theta`` is O(1), so relative error control on ``xi`` loses ``theta``.
+* ``"auto"``: ``"xi"`` for output feedback with ``|k2| <= XI_FORM_MAX_GAIN``,
+  ``"theta"`` otherwise.  The result records which form ran.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from shiptrack.control import control_law as law
+from shiptrack.model.dynamics import body_acceleration, matvec, rotation
+from shiptrack.sim.result import SimulationResult, Status
+
+if TYPE_CHECKING:
+    from shiptrack.io.scenario import Scenario
+
+__all__ = [
+    "SimulationOptions", "simulate_reference", "XI_FORM_MAX_GAIN", "SINGULAR_MARGIN",
+]
+
+#: Largest ``|k2|`` at which ``filter_form="auto"`` integrates the literal xi form.
+XI_FORM_MAX_GAIN = 100.0
+#: The run ends as ``filter_singular`` when ``|theta_i| >= pi/2 - SINGULAR_MARGIN``.
+SINGULAR_MARGIN = 1e-6
+METHODS = ("LSODA", "BDF", "Radau", "RK45", "DOP853")
+FILTER_FORMS = ("auto", "theta", "xi")
+ENGINES = ("auto", "reference", "fast")
+
+
+@dataclass(frozen=True)
+class SimulationOptions:
+    """Integration settings.
+
+    Parameters
+    ----------
+    t_final : float
+        End time, s.
+    rtol, atol : float
+        Relative and absolute tolerances of ``solve_ivp``.
+    output_dt : float
+        Spacing of output samples, s.  The output always holds 0 and ``t_final``.
+    method : str
+        ``solve_ivp`` method; a stiff one (LSODA, BDF, Radau) for large ``|k2|``.
+    filter_form : {"auto", "theta", "xi"}
+        Realisation of the filter state (see the module docstring).
+    divergence_bound : float
+        The run ends as ``diverged`` when a position error exceeds this, m.
+    max_step : float
+        Largest integrator step, s (``inf``: no limit).
+    engine : {"auto", "reference", "fast"}
+        ``"reference"``: this module (:func:`simulate_reference`); ``"fast"``:
+        the compiled path (:func:`shiptrack.sim.compiled.simulate_fast`); ``"auto"``
+        (default): the compiled path when it is already compiled and covers the
+        scenario, else this module (:func:`shiptrack.sim.engine.simulate_auto`).
+        ``result.stats["method"]`` says which ran.  ``method`` and
+        ``filter_form = "xi"`` are options of the reference engine only.
+    """
+
+    t_final: float = 60.0
+    rtol: float = 1e-8
+    atol: float = 1e-10
+    output_dt: float = 0.01
+    method: str = "BDF"
+    filter_form: str = "auto"
+    divergence_bound: float = 1e4
+    max_step: float = math.inf
+    engine: str = "auto"
+
+    def __post_init__(self) -> None:
+        for name in ("t_final", "rtol", "atol", "output_dt", "divergence_bound"):
+            value = getattr(self, name)
+            if not (isinstance(value, numbers.Real) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        if not self.max_step > 0:
+            raise ValueError(f"max_step must be > 0, got {self.max_step!r}")
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
+        if self.engine not in ENGINES:
+            raise ValueError(f"engine must be one of {ENGINES}, got {self.engine!r}")
+        if self.filter_form not in FILTER_FORMS:
+            raise ValueError(
+                f"filter_form must be one of {FILTER_FORMS}, got {self.filter_form!r}"
+            )
+
+
+def resolve_filter_form(feedback: str, k2: float, filter_form: str) -> str:
+    """The realisation that ``filter_form`` selects for this controller."""
+    if filter_form == "xi" and feedback != "output":
+        raise ValueError('filter_form "xi" needs feedback = "output"')
+    if filter_form != "auto":
+        return filter_form
+    if feedback == "output" and abs(k2) <= XI_FORM_MAX_GAIN:
+        return "xi"
+    return "theta"
+
+
+def output_grid(t_final: float, dt: float) -> np.ndarray:
+    """Sample times ``0, dt, 2 dt, ...`` below ``t_final``, then ``t_final``."""
+    n = math.floor(t_final / dt * (1 + 1e-12))
+    grid = np.arange(n + 1) * dt
+    grid = grid[grid < t_final * (1 - 1e-12)]
+    return np.append(grid, t_final)
+
+
+class _ClosedLoop:
+    """Right-hand side and events of the closed loop for one scenario."""
+
+    def __init__(self, scenario: Scenario, form: str) -> None:
+        self.plant = scenario.vessel
+        self.ctrl = scenario.controller
+        self.ref = scenario.reference
+        self.form = form
+        self.k2 = scenario.controller.k2
+        self.tau_w = np.zeros(3)
+        self.bound = scenario.options.divergence_bound
+        self.events = (self._terminal(self.singular), self._terminal(self.diverged))
+
+    @staticmethod
+    def _terminal(fun):
+        def event(t: float, y: np.ndarray) -> float:
+            return fun(t, y)
+
+        event.terminal = True  # type: ignore[attr-defined]
+        event.direction = -1  # type: ignore[attr-defined]  # only on leaving the safe set
+        return event
+
+    def theta(self, z: np.ndarray, e_lift: np.ndarray) -> np.ndarray:
+        if self.form == "theta":
+            return z
+        return law.output_filter_theta(z, e_lift, self.k2)
+
+    def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
+        """``y' = [eta', nu', z']``; ``y`` may be a stack (..., 9) of states at ``t``."""
+        eta, nu, z = y[..., :3], y[..., 3:6], y[..., 6:9]
+        eta_d, eta_d_dot, eta_d_ddot = self.ref.evaluate(t)
+        e_lift = eta - eta_d
+        e = law.tracking_error(eta, eta_d)
+        eta_dot = matvec(rotation(eta[..., 2]), nu)
+        theta = self.theta(z, e_lift)
+        tau = self.ctrl.command(eta[..., 2], e, theta, eta_d_dot, eta_d_ddot)
+        nu_dot = body_acceleration(self.plant.M, self.plant.D, nu, tau + self.tau_w)
+        if self.form == "theta":
+            z_dot = law.filter_rate(e, eta_dot - eta_d_dot, theta, self.k2)
+        else:
+            z_dot = law.output_filter_rate(e, theta, self.k2)
+        return np.concatenate((eta_dot, nu_dot, z_dot), axis=-1)
+
+    def jac(self, t: float, y: np.ndarray) -> np.ndarray:
+        return complex_step_jacobian(self.rhs, t, y, vectorized=True)
+
+    def singular(self, t: float, y: np.ndarray) -> float:
+        eta_d = self.ref.evaluate(t)[0]
+        theta = self.theta(y[6:9], y[:3] - eta_d)
+        return (math.pi / 2 - SINGULAR_MARGIN) - float(np.max(np.abs(theta)))
+
+    def diverged(self, t: float, y: np.ndarray) -> float:
+        eta_d = self.ref.evaluate(t)[0]
+        return self.bound - float(np.max(np.abs(y[:2] - eta_d[:2])))
+
+
+def _gain_advice(k2: float) -> str:
+    if k2 < 0:
+        return ""
+    return (
+        f" k2 = {k2:+.6g} is not negative: the design needs k2 < 0 (eq 17 gives a "
+        "negative k2; the paper's printed k2 = +3e6 has the wrong sign, see "
+        "docs/paper-errata.md)."
+    )
+
+
+def simulate_reference(scenario: Scenario) -> SimulationResult:
+    """Simulate a scenario's continuous closed loop with scipy and return a labelled result.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Vessel, reference, controller, initial state, disturbance and options.
+
+    Returns
+    -------
+    SimulationResult
+        Samples on the output grid up to the end of the run, with ``status``
+        and ``message``.  ``status`` is ``ok`` only when the run reached
+        ``t_final``.
+    """
+    from scipy.integrate import solve_ivp  # here, so the compiled path never imports scipy
+
+    start = time.perf_counter()
+    opts = scenario.options
+    ctrl = scenario.controller
+    form = resolve_filter_form(ctrl.feedback, ctrl.k2, opts.filter_form)
+    loop = _ClosedLoop(scenario, form)
+
+    eta0 = np.asarray(scenario.eta0, dtype=float)
+    e_lift0 = eta0 - scenario.reference.evaluate(0.0)[0]
+    z0 = np.zeros(3) if form == "theta" else ctrl.initial_state(e_lift0)
+    y = np.concatenate((eta0, np.asarray(scenario.nu0, dtype=float), z0))
+
+    jac = {} if opts.method in ("RK45", "DOP853") else {"jac": loop.jac}
+    grid = output_grid(opts.t_final, opts.output_dt)
+    breaks, forces = scenario.disturbance.segments(opts.t_final)
+    ts, ys = [np.array([0.0])], [y[:, None]]
+    stats = {"nfev": 0, "njev": 0, "nlu": 0, "segments": 0}
+    status, message = Status.OK, "reached t_final"
+
+    if loop.diverged(0.0, y) < 0:
+        status = Status.DIVERGED
+        message = (
+            f"diverged at t = 0 s: the initial position error exceeds "
+            f"simulation.divergence_bound = {opts.divergence_bound:g} m."
+        )
+    for i in range(len(forces) if status is Status.OK else 0):
+        t0, t1 = float(breaks[i]), float(breaks[i + 1])
+        if t1 <= t0:
+            continue
+        loop.tau_w = forces[i]
+        # (t0, t1]: a sample on a breakpoint belongs to the segment that ends there.
+        mask = (grid > t0) & (grid <= t1)
+        with np.errstate(all="ignore"):
+            try:
+                sol = solve_ivp(
+                    loop.rhs, (t0, t1), y, method=opts.method, dense_output=True,
+                    rtol=opts.rtol, atol=opts.atol, max_step=opts.max_step,
+                    events=loop.events, **jac,
+                )
+            except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+                status = Status.SOLVER_FAILED
+                message = f"solver raised {exc!r} at t in [{t0:.6g}, {t1:.6g}] s"
+                break
+        stats["nfev"] += sol.nfev
+        stats["njev"] += sol.njev
+        stats["nlu"] += sol.nlu
+        stats["segments"] += 1
+        t_eval = grid[mask & (grid <= sol.t[-1])]
+        if t_eval.size and sol.sol is not None:
+            ts.append(t_eval)
+            ys.append(sol.sol(t_eval))
+        if sol.status == 1:
+            which = 0 if sol.t_events[0].size else 1
+            t_end, y_end = sol.t_events[which][0], sol.y_events[which][0]
+            ts.append(np.array([t_end]))
+            ys.append(y_end[:, None])
+            if which == 0:
+                status = Status.FILTER_SINGULAR
+                message = (
+                    f"filter singularity at t = {t_end:.6g} s: |Atan f| reached pi/2 "
+                    "(f = tan(theta) is singular)." + _gain_advice(ctrl.k2)
+                )
+            else:
+                status = Status.DIVERGED
+                message = (
+                    f"diverged at t = {t_end:.6g} s: position error exceeded "
+                    f"{opts.divergence_bound:g} m." + _gain_advice(ctrl.k2)
+                )
+            break
+        if sol.status != 0 or not np.all(np.isfinite(sol.y)):
+            status = Status.SOLVER_FAILED
+            t_fail = sol.t[-1] if sol.t.size else t0
+            message = f"solver failed at t = {t_fail:.6g} s: {sol.message}"
+            message += _gain_advice(ctrl.k2)
+            break
+        y = sol.y[:, -1]
+
+    t = np.concatenate(ts)
+    Y = np.concatenate(ys, axis=1).T
+    stats.update(method=opts.method, filter_form=form)
+    return SimulationResult.from_states(
+        scenario, t, Y, forces=forces, breaks=breaks, status=status, message=message,
+        stats=stats, wall_time=time.perf_counter() - start,
+    )
+
+
+
+def complex_step_jacobian(
+    fun, t: float, y: np.ndarray, h: float = 1e-30, *, vectorized: bool = False
+) -> np.ndarray:
+    """Jacobian ``df/dy`` by complex-step differentiation (Squire and Trapp, 1998).
+
+    ``J[:, j] = Im f(y + i h e_j) / h`` has no subtractive cancellation, so it is
+    exact to round-off for any ``h``; finite differences are not, and their noise
+    in the stiff ``k2 s`` term makes implicit solvers stall (issue 4's notes).
+    With ``vectorized=True``, ``fun(t, Y)`` takes the (n, n) stack of perturbed
+    states in one call (row ``j`` is ``y + i h e_j``) and returns the stack of
+    derivatives.
+    """
+    n = y.size
+    if vectorized:
+        F = fun(t, y + 1j * h * np.eye(n))
+        return np.ascontiguousarray(F.imag.T) / h
+    J = np.empty((n, n))
+    yc = y.astype(complex)
+    for j in range(n):
+        yc[j] += 1j * h
+        J[:, j] = fun(t, yc).imag / h
+        yc[j] = y[j]
+    return J

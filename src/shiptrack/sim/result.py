@@ -1,0 +1,171 @@
+"""Labelled simulation results: time series with units, a status and a message."""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from shiptrack.control import control_law as law
+from shiptrack.model.dynamics import mass_earth, matvec, rotation
+
+if TYPE_CHECKING:
+    import pandas as pd
+    from matplotlib.figure import Figure
+
+    from shiptrack.io.scenario import Scenario
+
+__all__ = ["Status", "SimulationResult", "COLUMNS"]
+
+Array = NDArray[np.float64]
+
+
+class Status(enum.StrEnum):
+    """How a run ended.  Only ``OK`` means it reached ``t_final``."""
+
+    OK = "ok"
+    FILTER_SINGULAR = "filter_singular"
+    DIVERGED = "diverged"
+    SOLVER_FAILED = "solver_failed"
+
+
+#: Output columns and their units, in CSV order.
+COLUMNS: dict[str, str] = {
+    "t": "s",
+    "x": "m", "y": "m", "psi": "rad",
+    "u": "m/s", "v": "m/s", "r": "rad/s",
+    "x_d": "m", "y_d": "m", "psi_d": "rad",
+    "e_x": "m", "e_y": "m", "e_psi": "rad",
+    "tau_u": "N", "tau_v": "N", "tau_r": "N m",
+    "tau_w_u": "N", "tau_w_v": "N", "tau_w_r": "N m",
+    "theta_x": "rad", "theta_y": "rad", "theta_psi": "rad",
+    "xi_x": "rad", "xi_y": "rad", "xi_psi": "rad",
+    "V": "J-like (kg m^2/s^2 mixed with rad, eq 13)",
+}
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationResult:
+    """A closed-loop run sampled on the output grid.
+
+    Attributes
+    ----------
+    t : ndarray (n,)
+        Time, s.
+    eta, nu : ndarray (n, 3)
+        Plant pose ``[x, y, psi]`` (m, m, rad; psi continuous, not wrapped) and
+        body velocity ``[u, v, r]`` (m/s, m/s, rad/s).
+    eta_d : ndarray (n, 3)
+        Reference pose.
+    e : ndarray (n, 3)
+        Tracking error ``eta - eta_d`` with ``e_psi`` wrapped to ``[-pi, pi)``.
+    tau, tau_w : ndarray (n, 3)
+        Control command and disturbance, body frame (N, N, N m).
+    theta : ndarray (n, 3)
+        Filter variable ``Atan(f)``.
+    xi : ndarray (n, 3)
+        Output-feedback filter state of eq (25), ``xi = theta - k2 e``.
+    V : ndarray (n,)
+        Lyapunov function (13).
+    status : Status
+        How the run ended; ``success`` is ``status == OK``.
+    message : str
+        A human-readable reason.
+    stats : dict
+        Solver statistics: ``nfev``, ``njev``, ``nlu``, ``segments``,
+        ``method``, ``filter_form``.
+    wall_time : float
+        Wall-clock seconds spent in :func:`shiptrack.simulate`.
+    scenario : Scenario
+        What was simulated.
+    """
+
+    t: Array
+    eta: Array
+    nu: Array
+    eta_d: Array
+    e: Array
+    tau: Array
+    tau_w: Array
+    theta: Array
+    xi: Array
+    V: Array
+    status: Status
+    message: str
+    stats: dict[str, Any] = field(default_factory=dict)
+    wall_time: float = 0.0
+    scenario: Scenario | None = None
+
+    #: Column units, as :data:`COLUMNS`.
+    units = COLUMNS
+
+    @property
+    def success(self) -> bool:
+        """True when the run reached ``t_final`` (``status == "ok"``)."""
+        return self.status is Status.OK
+
+    @classmethod
+    def from_states(
+        cls, scenario: Scenario, t: Array, Y: Array, *, forces: Array, breaks: Array,
+        status: Status, message: str, stats: dict[str, Any], wall_time: float,
+    ) -> SimulationResult:
+        """Build a result from raw closed-loop states ``Y = [eta, nu, z]`` (n, 9)."""
+        ctrl, ref = scenario.controller, scenario.reference
+        form = stats["filter_form"]
+        eta, nu, z = Y[:, :3], Y[:, 3:6], Y[:, 6:9]
+        # The reference is evaluated sample by sample (its protocol takes a scalar t);
+        # the control law and V are evaluated on the whole stack of samples at once.
+        refs = [ref.evaluate(float(ti)) for ti in t]
+        eta_d, eta_d_dot, eta_d_ddot = (np.array([r[k] for r in refs]).reshape(-1, 3)
+                                        for k in range(3))
+        seg = np.clip(np.searchsorted(breaks, t, side="right") - 1, 0, len(forces) - 1)
+        tau_w = forces[seg]
+        e_lift = eta - eta_d
+        e = law.tracking_error(eta, eta_d)
+        theta = z.copy() if form == "theta" else z + ctrl.k2 * e_lift
+        xi = theta - ctrl.k2 * e_lift
+        with np.errstate(all="ignore"):
+            tau = np.asarray(ctrl.command(eta[:, 2], e, theta, eta_d_dot, eta_d_ddot))
+            e_dot = matvec(rotation(eta[:, 2]), nu) - eta_d_dot
+            s = law.filtered_error(e, e_dot, theta)
+            V = np.asarray(law.lyapunov(mass_earth(ctrl.vessel.M, eta[:, 2]), s, e, theta))
+        return cls(
+            t=t, eta=eta, nu=nu, eta_d=eta_d, e=e, tau=tau, tau_w=tau_w, theta=theta,
+            xi=xi, V=V, status=status, message=message, stats=stats,
+            wall_time=wall_time, scenario=scenario,
+        )
+
+    def columns(self) -> dict[str, Array]:
+        """All signals as named 1-D arrays, keyed as in :data:`COLUMNS`."""
+        cols: dict[str, Array] = {"t": self.t}
+        blocks = {
+            ("x", "y", "psi"): self.eta, ("u", "v", "r"): self.nu,
+            ("x_d", "y_d", "psi_d"): self.eta_d, ("e_x", "e_y", "e_psi"): self.e,
+            ("tau_u", "tau_v", "tau_r"): self.tau,
+            ("tau_w_u", "tau_w_v", "tau_w_r"): self.tau_w,
+            ("theta_x", "theta_y", "theta_psi"): self.theta,
+            ("xi_x", "xi_y", "xi_psi"): self.xi,
+        }
+        for names, block in blocks.items():
+            for j, name in enumerate(names):
+                cols[name] = block[:, j]
+        cols["V"] = self.V
+        return {name: cols[name] for name in COLUMNS}
+
+    def to_pandas(self) -> pd.DataFrame:
+        """The time series as a ``pandas.DataFrame``; units are in ``df.attrs["units"]``."""
+        import pandas as pd
+
+        df = pd.DataFrame(self.columns())
+        df.attrs["units"] = dict(COLUMNS)
+        df.attrs["status"] = self.status.value
+        df.attrs["message"] = self.message
+        return df
+
+    def plot(self, kind: str = "errors") -> Figure:
+        """Plot the run: ``"errors"`` (paper Figure 1/2 style), ``"track"`` or ``"controls"``."""
+        from shiptrack.io import plotting
+        return plotting.plot(self, kind)

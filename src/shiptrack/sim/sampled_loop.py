@@ -1,0 +1,522 @@
+"""Sampled-data closed loop: a continuous ship, a discrete controller, held commands.
+
+:func:`simulate_sampled` runs the loop a ship's computer runs:
+
+1. at each tick ``t_n = n h`` read the newest sensor samples that have
+   arrived (``t_k + latency <= t_n``); a sensor with no new valid sample
+   gives a missing channel;
+2. step the :class:`~shiptrack.control.sampled.SampledController`;
+3. hold its command over ``[t_n, t_n + h)``, through the actuators
+   (saturation, rate limit, lag: :mod:`shiptrack.world.actuators`, in closed form);
+4. integrate the :class:`~shiptrack.model.plant.Plant` with ``scipy.integrate.solve_ivp``
+   (DOP853 by default; the controller is outside the ODE, so it is not
+   stiff), split at the actuator ramp ends and the random-force switches so
+   that the integrator only sees smooth pieces.
+
+Samples a sensor takes between ticks measure the true state at their own
+instants (dense output of the integrator), so latency and sensor rates
+different from the controller's are exact.  The run never raises for a run
+that goes wrong: it ends with a :class:`~shiptrack.sim.result.Status` and a message.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.integrate import solve_ivp
+
+from shiptrack.blocks import (
+    ActuatorSet,
+    Controller,
+    Estimate,
+    Measurement,
+    Observer,
+    ReferenceTrajectory,
+    describe,
+    inputs_of,
+    report_of,
+)
+from shiptrack.model.dynamics import rotation, wrap_angle
+from shiptrack.model.plant import Plant
+from shiptrack.model.vessel import Vessel
+from shiptrack.sim.result import Status
+from shiptrack.world.environment import Environment
+from shiptrack.world.sensors import SensorSuite
+
+__all__ = ["LoopOptions", "SampledResult", "simulate_sampled", "SAMPLED_COLUMNS"]
+
+Array = NDArray[np.float64]
+
+#: Output columns and units of :meth:`SampledResult.columns`.
+SAMPLED_COLUMNS: dict[str, str] = {
+    "t": "s",
+    "x": "m", "y": "m", "psi": "rad",
+    "u": "m/s", "v": "m/s", "r": "rad/s",
+    "x_d": "m", "y_d": "m", "psi_d": "rad",
+    "e_x": "m", "e_y": "m", "e_psi": "rad",
+    "x_meas": "m", "y_meas": "m", "psi_meas": "rad", "r_meas": "rad/s",
+    "x_used": "m", "y_used": "m", "psi_used": "rad",
+    "theta_x": "rad", "theta_y": "rad", "theta_psi": "rad",
+    "tau_cmd_u": "N", "tau_cmd_v": "N", "tau_cmd_r": "N m",
+    "tau_u": "N", "tau_v": "N", "tau_r": "N m",
+    "tau_env_u": "N", "tau_env_v": "N", "tau_env_r": "N m",
+    "current_x": "m/s", "current_y": "m/s",
+}
+
+
+@dataclass(frozen=True)
+class LoopOptions:
+    """Settings of the sampled-data simulation.
+
+    Parameters
+    ----------
+    t_final : float
+        End time, s (> 0).  The last tick is the last ``n h <= t_final``.
+    rtol, atol : float
+        ``solve_ivp`` tolerances for the plant between samples.
+    method : str
+        ``solve_ivp`` method (explicit ones suffice: the plant is not stiff).
+    divergence_bound : float
+        The run ends as ``diverged`` when a position error exceeds this, m.
+    speed_bound : float
+        The run ends as ``diverged`` when the speed ``sqrt(u^2 + v^2)``
+        exceeds this, m/s (a terminal integration event, so that a
+        run with absurd forces stops at once).
+    """
+
+    t_final: float = 60.0
+    rtol: float = 1e-9
+    atol: float = 1e-9
+    method: str = "DOP853"
+    divergence_bound: float = 1e4
+    speed_bound: float = 100.0
+
+    def __post_init__(self) -> None:
+        for name in ("t_final", "rtol", "atol", "divergence_bound", "speed_bound"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+        if self.method not in ("DOP853", "RK45", "RK23", "Radau", "BDF", "LSODA"):
+            raise ValueError(f"method must be a solve_ivp method name, got {self.method!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class SampledResult:
+    """A sampled-data run, one row per controller tick.
+
+    Attributes
+    ----------
+    t : ndarray (n,)
+        Tick times, s.
+    eta, nu : ndarray (n, 3)
+        True pose (m, m, rad; continuous heading) and body velocity.
+    eta_d : ndarray (n, 3)
+        Reference pose.
+    e : ndarray (n, 3)
+        True tracking error, heading wrapped to ``[-pi, pi)``.
+    position_measured : ndarray (n, 2)
+        GNSS value the controller received at the tick (NaN: none/dropout).
+    heading_measured, yaw_rate_measured : ndarray (n,)
+        Compass (wrapped) and gyro values received (NaN: none).
+    eta_used : ndarray (n, 3)
+        Pose the controller used (measured, or predicted for a missing
+        channel; heading unwrapped).
+    theta : ndarray (n, 3)
+        Filter variable ``Atan f`` after the step.
+    tau_command, tau_applied : ndarray (n, 3)
+        Commanded force and the force the actuators apply just after the tick
+        (N, N, N m): ``clip(command)`` without lag or rate limit.
+    tau_env : ndarray (n, 3)
+        Environmental force at the tick (wind, waves, drift, random), body frame.
+    current : ndarray (n, 2)
+        Earth-frame current at the tick, m/s.
+    saturated : ndarray (n, 3) of bool
+        Command beyond the actuator limit on each axis.
+    status : Status
+    message : str
+    stats : dict
+        ``n_clipped`` (ticks where theta was projected off the singularity),
+        ``n_position_missing``, ``n_heading_missing``, ``time_saturated``
+        (s per axis), ``time_rate_limited`` (s per axis), ``nfev``,
+        ``period``, ``engine`` (``"readable"`` or ``"compiled"``), the
+        controller's counters and :func:`~shiptrack.blocks.describe` entries
+        (for the atan law ``k2``, ``gain_form``, ``dropout_policy``, ...).
+    wall_time : float
+        Seconds spent.
+    scenario : Scenario or None
+        The scenario the run came from, when it came from one.
+    signals : dict of str to ndarray (n, ...)
+        Per-tick signals the controller (and, prefixed ``observer.``, the
+        observer) reported (:class:`~shiptrack.blocks.StepReport`); NaN where a
+        block reported nothing.  ``eta_used`` and ``theta`` are also fields.
+    """
+
+    t: Array
+    eta: Array
+    nu: Array
+    eta_d: Array
+    e: Array
+    position_measured: Array
+    heading_measured: Array
+    yaw_rate_measured: Array
+    eta_used: Array
+    theta: Array
+    tau_command: Array
+    tau_applied: Array
+    tau_env: Array
+    current: Array
+    saturated: NDArray[np.bool_]
+    status: Status
+    message: str
+    stats: dict[str, Any] = field(default_factory=dict)
+    wall_time: float = 0.0
+    scenario: Any = None
+    signals: dict[str, Array] = field(default_factory=dict)
+
+    #: Column units, as :data:`SAMPLED_COLUMNS`.
+    units = SAMPLED_COLUMNS
+
+    @property
+    def success(self) -> bool:
+        """True when the run reached ``t_final``."""
+        return self.status is Status.OK
+
+    @property
+    def tau(self) -> Array:
+        """The force the actuators apply at each tick (N, N, N m): ``tau_applied``."""
+        return self.tau_applied
+
+    def plot(self, kind: str = "errors"):
+        """Plot the run: ``"errors"``, ``"track"`` or ``"controls"`` (commanded and applied)."""
+        from shiptrack.io import plotting
+        return plotting.plot(self, kind)
+
+    def rms_error(self, t_from: float = 0.0) -> Array:
+        """RMS of the true tracking error over ticks with ``t >= t_from`` (m, m, rad)."""
+        m = self.t >= t_from
+        return np.sqrt(np.mean(self.e[m] ** 2, axis=0)) if m.any() else np.full(3, np.nan)
+
+    def columns(self) -> dict[str, Array]:
+        """All signals as named 1-D arrays, keyed as in :data:`SAMPLED_COLUMNS`."""
+        cols: dict[str, Array] = {"t": self.t}
+        blocks = {
+            ("x", "y", "psi"): self.eta, ("u", "v", "r"): self.nu,
+            ("x_d", "y_d", "psi_d"): self.eta_d, ("e_x", "e_y", "e_psi"): self.e,
+            ("x_meas", "y_meas"): self.position_measured,
+            ("x_used", "y_used", "psi_used"): self.eta_used,
+            ("theta_x", "theta_y", "theta_psi"): self.theta,
+            ("tau_cmd_u", "tau_cmd_v", "tau_cmd_r"): self.tau_command,
+            ("tau_u", "tau_v", "tau_r"): self.tau_applied,
+            ("tau_env_u", "tau_env_v", "tau_env_r"): self.tau_env,
+            ("current_x", "current_y"): self.current,
+        }
+        for names, block in blocks.items():
+            for j, name in enumerate(names):
+                cols[name] = block[:, j]
+        cols["psi_meas"] = self.heading_measured
+        cols["r_meas"] = self.yaw_rate_measured
+        return {name: cols[name] for name in SAMPLED_COLUMNS}
+
+    def to_pandas(self):
+        """The time series as a ``pandas.DataFrame``; units in ``df.attrs["units"]``."""
+        import pandas as pd
+
+        df = pd.DataFrame(self.columns())
+        df.attrs.update(units=dict(SAMPLED_COLUMNS), status=self.status.value,
+                        message=self.message)
+        return df
+
+
+class _History:
+    """Dense plant trajectory for reading delayed sensor samples."""
+
+    def __init__(self, y0: Array) -> None:
+        self.y0 = y0
+        self.pieces: list[tuple[float, float, Any]] = []
+
+    def add(self, t0: float, t1: float, sol: Any) -> None:
+        self.pieces.append((t0, t1, sol))
+
+    def prune(self, t_keep: float) -> None:
+        while len(self.pieces) > 1 and self.pieces[0][1] < t_keep:
+            self.pieces.pop(0)
+
+    def __call__(self, t: float, y_now: Array, t_now: float) -> Array:
+        if t >= t_now - 1e-12:
+            return y_now
+        if t <= 0.0 or not self.pieces:
+            return self.y0
+        for t0, t1, sol in reversed(self.pieces):
+            if t0 - 1e-12 <= t <= t1 + 1e-12:
+                return sol(t)
+        return self.pieces[0][2](self.pieces[0][0])
+
+
+def _read_sensors(sensors, reals, last, t, history, y):
+    """Measurement at tick ``t`` and the updated last-used indices."""
+    out: dict[str, Any] = {}
+    for name in ("gnss", "compass", "gyro"):
+        sensor, real = getattr(sensors, name), reals[name]
+        if sensor is None:
+            if name == "gyro":
+                continue
+            out[name] = y[:2].copy() if name == "gnss" else float(wrap_angle(y[2]))
+            continue
+        k = real.latest(t, after=last[name])
+        if k is None:
+            continue
+        last[name] = k
+        yk = history(real.times[k], y, t)
+        value = sensor.read(real, k, sensor.truth(yk[:3], yk[3:]))
+        out[name] = value if name == "gnss" else float(value[0])
+    return Measurement(out.get("gnss"), out.get("compass"), out.get("gyro")), last
+
+
+def simulate_sampled(
+    controller: Controller,
+    plant: Plant | Vessel,
+    eta0: ArrayLike,
+    nu0: ArrayLike,
+    *,
+    sensors: SensorSuite | None = None,
+    actuators: ActuatorSet | None = None,
+    environment: Environment | None = None,
+    options: LoopOptions | None = None,
+    reference: ReferenceTrajectory | None = None,
+    observer: Observer | None = None,
+) -> SampledResult:
+    """Simulate a sampled-data loop assembled from blocks (:mod:`shiptrack.blocks`).
+
+    Parameters
+    ----------
+    controller : Controller
+        Any object with ``period``, ``initial_state()`` and ``step(state, y, t)``;
+        e.g. :class:`~shiptrack.control.sampled.SampledController` (the paper's
+        output-feedback law) or a user's own law.
+    plant : Plant or Vessel
+        The true ship (a ``Vessel`` means no model error).
+    eta0, nu0 : array_like (3,)
+        Initial pose (m, m, rad) and body velocity (m/s, m/s, rad/s).
+    sensors : SensorSuite, optional
+        ``None``: ideal GNSS and compass at the controller rate.
+    actuators : ActuatorSet, optional
+        ``None``: the command is applied exactly.
+    environment : Environment, optional
+        ``None``: calm water.
+    options : LoopOptions, optional
+    reference : ReferenceTrajectory, optional
+        The trajectory the recorded tracking error ``e`` is measured against.
+        Default: ``controller.reference`` when the controller has one.
+    observer : Observer, optional
+        Turns measurements into an :class:`~shiptrack.blocks.Estimate` for a
+        controller with ``inputs = "state"``.  Without one, such a controller
+        gets the true state.
+
+    Returns
+    -------
+    SampledResult
+        Never raises for a run that goes wrong: the status and message say why
+        it ended.  Signals that the controller's ``report`` gives (for the atan
+        law ``eta_used`` and ``theta``) are recorded per tick in
+        ``result.signals``.
+    """
+    start = time.perf_counter()
+    opts = options or LoopOptions()
+    plant = plant if isinstance(plant, Plant) else Plant.from_vessel(plant)
+    sensors = sensors or SensorSuite()
+    if reference is None:
+        reference = getattr(controller, "reference", None)
+    if reference is None:
+        raise ValueError(
+            "reference: pass the trajectory to track (reference=...); the controller "
+            f"{type(controller).__name__} has no 'reference' attribute"
+        )
+    feeds_state = inputs_of(controller) == "state"
+    env = (environment or Environment()).realise(opts.t_final)
+    h = float(controller.period)
+    if not (math.isfinite(h) and h > 0):
+        raise ValueError(f"controller.period must be a finite time > 0 s, got {h!r}")
+    n_ticks = math.floor(opts.t_final / h * (1 + 1e-12)) + 1
+    reals = {
+        name: (None if getattr(sensors, name) is None
+               else getattr(sensors, name).realise(opts.t_final))
+        for name in ("gnss", "compass", "gyro")
+    }
+    last = {"gnss": -1, "compass": -1, "gyro": -1}
+    max_latency = max([getattr(sensors, n).latency + 2.0 / getattr(sensors, n).rate
+                       for n in ("gnss", "compass", "gyro") if getattr(sensors, n) is not None]
+                      + [0.0])
+
+    y = np.concatenate((np.asarray(eta0, dtype=float), np.asarray(nu0, dtype=float)))
+    if y.shape != (6,) or not np.all(np.isfinite(y)):
+        raise ValueError("eta0 and nu0 must be 3 finite numbers each")
+    history = _History(y.copy())
+    cstate = controller.initial_state()
+    ostate = None if observer is None else observer.initial_state()
+    applied = np.zeros(3) if actuators is None else actuators.initial_state()
+    command = np.zeros(3)
+
+    rec = {name: [] for name in ("t", "eta", "nu", "eta_d", "e", "pos", "hdg", "gyro",
+                                 "cmd", "applied", "env", "cur", "sat")}
+    signals: dict[str, list] = {}
+    time_sat, time_rate = np.zeros(3), np.zeros(3)
+    nfev = 0
+    status, message = Status.OK, "reached t_final"
+    report = report_of(controller, cstate)
+    oreport = None
+
+    def rhs_factory(t_seg0: float, seg, held: Array):
+        def rhs(t: float, s: Array) -> Array:
+            eta, nu = s[:3], s[3:]
+            tau = seg(t - t_seg0) if seg is not None else held
+            tau_total = tau + env.force(t, eta, nu)
+            nu_dot = plant.acceleration(nu, tau_total, env.current_velocity(t), eta[2])
+            return np.concatenate((rotation(eta[2]) @ nu, nu_dot))
+        return rhs
+
+    def speed_event(t: float, s: Array) -> float:
+        return opts.speed_bound - math.hypot(s[3], s[4])
+
+    speed_event.terminal = True  # type: ignore[attr-defined]
+
+    for n in range(n_ticks):
+        t = n * h
+        meas, last = _read_sensors(sensors, reals, last, t, history, y)
+        if observer is not None:
+            estimate, ostate = observer.update(ostate, meas, command, t)
+            oreport = report_of(observer, ostate)
+            u = estimate
+        elif feeds_state:
+            u = Estimate(eta=y[:3].copy(), nu=y[3:].copy())
+        else:
+            u = meas
+        command, cstate = controller.step(cstate, u, t)
+        command = np.asarray(command, dtype=float)
+        report = report_of(controller, cstate)
+        eta_d = reference.evaluate(t)[0]
+        e = y[:3] - eta_d
+        e[2] = wrap_angle(e[2])
+        rec["t"].append(t)
+        rec["eta"].append(y[:3].copy())
+        rec["nu"].append(y[3:].copy())
+        rec["eta_d"].append(eta_d)
+        rec["e"].append(e)
+        rec["pos"].append(np.full(2, np.nan) if meas.position is None else meas.position)
+        rec["hdg"].append(np.nan if meas.heading is None else meas.heading)
+        rec["gyro"].append(np.nan if meas.yaw_rate is None else meas.yaw_rate)
+        for source, rep in (("", report), ("observer.", oreport)):
+            for key, value in ({} if rep is None else rep.signals).items():
+                signals.setdefault(source + key, [None] * n).append(np.array(value, dtype=float))
+        for column in signals.values():
+            if len(column) < n + 1:  # a signal the block did not report this tick
+                column.append(None)
+        rec["cmd"].append(command)
+        seg = None if actuators is None else actuators.segment(applied, command, h)
+        rec["applied"].append(command.copy() if seg is None else seg(0.0))
+        rec["env"].append(env.force(t, y[:3], y[3:]))
+        rec["cur"].append(env.current_velocity(t))
+        sat = (np.zeros(3, bool) if actuators is None else np.abs(command) > actuators.limit)
+        rec["sat"].append(sat)
+
+        ending = next((r for r in (oreport, report) if r is not None and r.ends_run), None)
+        if ending is not None:
+            status, message = Status(ending.status), ending.message
+            break
+        if command.shape != (3,):
+            status = Status.DIVERGED
+            message = (f"controller returned a command of shape {command.shape} at "
+                       f"t = {t:.6g} s; it must be [tau_u, tau_v, tau_r]")
+            break
+        if n == n_ticks - 1:
+            break
+
+        t1 = (n + 1) * h
+        if seg is None:
+            cuts = np.zeros(0)
+        else:
+            cuts = seg.kinks + t
+            time_sat += h * seg.saturated
+            time_rate += seg.rate_limited_time
+        inside = (env.breakpoints > t) & (env.breakpoints < t1)
+        cuts = np.concatenate((cuts, env.breakpoints[inside]))
+        edges = np.concatenate(([t], np.unique(cuts), [t1]))
+        rhs = rhs_factory(t, seg, command)
+        failed = None
+        too_fast = False
+        for a, b in zip(edges[:-1], edges[1:]):
+            if b - a <= 1e-14:
+                continue
+            try:
+                with np.errstate(all="ignore"):
+                    sol = solve_ivp(rhs, (a, b), y, method=opts.method, rtol=opts.rtol,
+                                    atol=opts.atol, dense_output=True, events=speed_event)
+            except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+                failed = f"solver raised {exc!r} on [{a:.6g}, {b:.6g}] s"
+                break
+            nfev += sol.nfev
+            if sol.status == 1:
+                y = sol.y[:, -1]
+                too_fast = True
+                break
+            if sol.status != 0 or not np.all(np.isfinite(sol.y[:, -1])):
+                failed = f"solver failed on [{a:.6g}, {b:.6g}] s: {sol.message}"
+                break
+            history.add(a, b, sol.sol)
+            y = sol.y[:, -1]
+        if failed:
+            status, message = Status.SOLVER_FAILED, failed
+            break
+        if too_fast:
+            status = Status.DIVERGED
+            message = (f"diverged in t = [{t:.6g}, {t1:.6g}] s: speed exceeded "
+                       f"{opts.speed_bound:g} m/s")
+            break
+        history.prune(t1 - max_latency - h)
+        if actuators is not None:
+            applied = seg.end
+        err = np.abs(y[:2] - reference.evaluate(t1)[0][:2])
+        if np.max(err) > opts.divergence_bound:
+            status = Status.DIVERGED
+            message = (f"diverged at t = {t1:.6g} s: position error exceeded "
+                       f"{opts.divergence_bound:g} m")
+            break
+
+    n_rec = len(rec["t"])
+    counters = dict(report.counters)
+    if oreport is not None:
+        counters.update({f"observer.{k}": v for k, v in oreport.counters.items()})
+    about = describe(controller)
+    stats = {k: v for k, v in about.items() if k != "type"}
+    stats.update(
+        n_ticks=n_rec, **counters, time_saturated=time_sat, time_rate_limited=time_rate,
+        nfev=nfev, period=h, engine="readable", plant=plant.name, controller=about,
+    )
+    if observer is not None:
+        stats["observer"] = describe(observer)
+    arr = {k: np.array(v) for k, v in rec.items()}
+    sig = {k: _stack(v, n_rec) for k, v in signals.items()}
+    return SampledResult(
+        t=arr["t"], eta=arr["eta"], nu=arr["nu"], eta_d=arr["eta_d"], e=arr["e"],
+        position_measured=arr["pos"], heading_measured=arr["hdg"],
+        yaw_rate_measured=arr["gyro"],
+        eta_used=sig.get("eta_used", np.full((n_rec, 3), np.nan)),
+        theta=sig.get("theta", np.full((n_rec, 3), np.nan)),
+        tau_command=arr["cmd"], tau_applied=arr["applied"], tau_env=arr["env"],
+        current=arr["cur"], saturated=arr["sat"], status=status, message=message,
+        stats=stats, wall_time=time.perf_counter() - start, signals=sig,
+    )
+
+
+def _stack(values: list, n: int) -> Array:
+    """Per-tick values as one array, NaN where a block reported nothing."""
+    shape = next((np.shape(v) for v in values if v is not None), ())
+    out = np.full((n, *shape), np.nan)
+    for i, v in enumerate(values[:n]):
+        if v is not None:
+            out[i] = v
+    return out

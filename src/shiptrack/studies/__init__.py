@@ -1,0 +1,1 @@
+"""Questions answered with many runs: robustness sweeps and the benchmark (floor 6)."""

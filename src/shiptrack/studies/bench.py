@@ -1,0 +1,760 @@
+"""``shiptrack bench``: measure the fast path against scipy and C/CVODE, in one process.
+
+:func:`run_bench` measures, on this machine and in this process:
+
+* single runs of ``paper-fig1`` (k2 = -3e6) and its k2 = -10 variant, 60 s, at
+  ``rtol = atol = 1e-8`` and ``1e-10``: the compiled fast path
+  (:mod:`shiptrack.sim.compiled`), a naive ``scipy.integrate.solve_ivp`` LSODA with a
+  pure-Python scalar right-hand side, and, where gcc and SUNDIALS'
+  development files are present, the C/CVODE reference ``bench/
+  closed_loop_cvode.c``; wall time min and median over repeats, right-hand
+  side evaluations, position error against a tight reference, ratios;
+* right-hand-side and controller-step latency, ns, from Python and inside a
+  compiled loop, next to C;
+* batch throughput, runs/s, on 1 core and on all cores, for a Figure-2-style
+  Monte-Carlo batch (k2 = -3e6, random initial poses, seeded held
+  disturbances), and the same batch on C/CVODE;
+* end-to-end wall time of ``shiptrack run paper-fig1`` (cold: fresh numba
+  cache; warm) next to the import floor, each in a fresh interpreter.
+
+It prints a table and returns (and optionally writes) a JSON-ready dict.  The
+targets of issue 4 are evaluated in ``result["targets"]``.  Nothing here is
+imported by the library itself.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+import os
+import platform
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["run_bench", "BenchConfig", "python_rhs", "scipy_baseline"]
+
+C_SOURCE = "closed_loop_cvode.c"
+SUNDIALS_LIBS = (
+    "-lsundials_cvode", "-lsundials_nvecserial", "-lsundials_sunmatrixdense",
+    "-lsundials_sunlinsoldense", "-lm",
+)
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    """Sizes of one benchmark run (``quick`` shrinks everything)."""
+
+    t_final: float = 60.0
+    repeats: int = 15
+    scipy_repeats: int = 3
+    scipy_budget_s: float = 60.0
+    batch_runs: int = 1000
+    batch_repeats: int = 2
+    batch_blocks: int = 5
+    batch_t_final: float = 60.0
+    c_batch_runs: int = 1000
+    latency_calls: int = 200_000
+    end_to_end: bool = True
+    e2e_cold: bool = True
+    e2e_repeats: int = 3
+    e2e_cold_repeats: int = 3
+
+    @classmethod
+    def quick(cls) -> BenchConfig:
+        return cls(
+            t_final=5.0, repeats=3, scipy_repeats=1, scipy_budget_s=10.0, batch_runs=8,
+            batch_repeats=1, batch_blocks=2, batch_t_final=1.0, c_batch_runs=8,
+            latency_calls=20_000, end_to_end=True, e2e_cold=False, e2e_repeats=1,
+        )
+
+
+# ---------------------------------------------------------------------------
+# the naive scipy baseline: solve_ivp LSODA with a pure-Python scalar RHS
+# ---------------------------------------------------------------------------
+
+
+def python_rhs(p: np.ndarray) -> Callable[[float, Any], list[float]]:
+    """The closed loop as a scalar pure-Python function (``math`` only), for scipy.
+
+    The same equations as :func:`shiptrack.sim.compiled.kernels.rhs` (body-frame form
+    of control law (16), filter (12) for ``theta``); ``p`` is the packed
+    parameter vector.  Returns ``f(t, y)``; the disturbance is ``f.tau_w``.
+    """
+    P = [float(x) for x in p]
+    M, Mi, D, k2 = P[0:9], P[9:18], P[18:27], P[27]
+    c0, c1, amp, om, ph = P[28:31], P[31:34], P[34:37], P[37:40], P[40:43]
+    Mc, Dc = P[43:52], P[52:61]
+    tau_w = [0.0, 0.0, 0.0]
+    two_pi = 2.0 * math.pi
+
+    def f(t: float, y) -> list[float]:
+        x, yy, psi, u, v, r, th0, th1, th2 = (float(q) for q in y)
+        eta, th = (x, yy, psi), (th0, th1, th2)
+        Ae, Cf, g, al, br, vd = [0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3
+        for i in range(3):
+            arg = om[i] * t + ph[i]
+            s = math.sin(arg)
+            d = c0[i] + c1[i] * t + amp[i] * s
+            vd[i] = c1[i] + amp[i] * om[i] * math.cos(arg)
+            ad = -amp[i] * om[i] * om[i] * s
+            e = eta[i] - d
+            if i == 2:
+                e = e - two_pi * math.floor((e + math.pi) / two_pi)
+            Ae[i] = math.atan(e)
+            Ce = 1.0 / (1.0 + e * e)
+            Cf[i] = math.cos(th[i]) ** 2
+            g[i] = k2 * th[i] / Cf[i] + Ae[i]
+            al[i] = -th[i] - Ae[i] + vd[i]
+            br[i] = Ce * (-th[i] - Ae[i]) + Cf[i] * (-th[i] + Ae[i]) - ad
+        c, s = math.cos(psi), math.sin(psi)
+        G = (c * g[0] + s * g[1], -s * g[0] + c * g[1], g[2])
+        be = (c * al[0] + s * al[1], -s * al[0] + c * al[1], al[2])
+        B = (c * br[0] + s * br[1], -s * br[0] + c * br[1], br[2])
+        qc0 = Mc[0] * be[0] + Mc[1] * be[1] + Mc[2] * be[2]
+        qc1 = Mc[3] * be[0] + Mc[4] * be[1] + Mc[5] * be[2]
+        cb = (-qc1 * be[2], qc0 * be[2], qc1 * be[0] - qc0 * be[1])
+        Bs = (B[0] - be[2] * be[1], B[1] + be[2] * be[0], B[2])
+        q0 = M[0] * u + M[1] * v + M[2] * r
+        q1 = M[3] * u + M[4] * v + M[5] * r
+        cn = (-q1 * r, q0 * r, q1 * u - q0 * v)
+        nu = (u, v, r)
+        force = []
+        for a in range(3):
+            tau = (-G[a] - sum(Mc[3 * a + k] * Bs[k] for k in range(3)) + cb[a]
+                   + sum(Dc[3 * a + k] * be[k] for k in range(3)))
+            force.append(tau + tau_w[a] - cn[a] - sum(D[3 * a + k] * nu[k] for k in range(3)))
+        nud = [sum(Mi[3 * a + k] * force[k] for k in range(3)) for a in range(3)]
+        xd, yd = c * u - s * v, s * u + c * v
+        rates = (xd, yd, r)
+        thd = [Cf[i] * (Ae[i] - th[i]) + k2 * (Ae[i] + th[i] + rates[i] - vd[i]) for i in range(3)]
+        return [xd, yd, r, nud[0], nud[1], nud[2], thd[0], thd[1], thd[2]]
+
+    f.tau_w = tau_w  # type: ignore[attr-defined]
+    return f
+
+
+class _Deadline(Exception):
+    pass
+
+
+def scipy_baseline(
+    p: np.ndarray, y0: np.ndarray, t_final: float, grid: np.ndarray, rtol: float, atol: float,
+    budget_s: float,
+) -> tuple[np.ndarray | None, int, float]:
+    """``solve_ivp(method="LSODA")`` on :func:`python_rhs`, no Jacobian (scipy's own).
+
+    Returns ``(Y on grid or None if over budget, nfev, wall seconds)``.
+    """
+    from scipy.integrate import solve_ivp
+
+    f = python_rhs(p)
+    deadline = time.perf_counter() + budget_s
+    calls = [0]
+
+    def timed(t, y):
+        calls[0] += 1
+        if calls[0] % 2000 == 0 and time.perf_counter() > deadline:
+            raise _Deadline
+        return f(t, y)
+
+    start = time.perf_counter()
+    try:
+        sol = solve_ivp(timed, (0.0, t_final), y0, method="LSODA", t_eval=grid, rtol=rtol,
+                        atol=atol)
+    except _Deadline:
+        return None, calls[0], time.perf_counter() - start
+    wall = time.perf_counter() - start
+    return (sol.y.T if sol.success else None), int(sol.nfev), wall
+
+
+# ---------------------------------------------------------------------------
+# C / CVODE reference
+# ---------------------------------------------------------------------------
+
+
+def _bench_dir() -> Path | None:
+    """``bench/`` with the C source: next to the package (source checkout) or cwd."""
+    here = Path(__file__).resolve()
+    for root in (here.parents[2], Path.cwd()):
+        d = root / "bench"
+        if (d / C_SOURCE).exists():
+            return d
+    return None
+
+
+def build_cvode(workdir: Path) -> tuple[Path | None, str]:
+    """Compile the C/CVODE reference with gcc; ``(binary or None, reason)``."""
+    src_dir = _bench_dir()
+    if src_dir is None:
+        return None, "bench/closed_loop_cvode.c not found (run from a source checkout)"
+    gcc = shutil.which("gcc") or shutil.which("cc")
+    if gcc is None:
+        return None, "no C compiler (gcc) on PATH"
+    exe = workdir / "closed_loop_cvode"
+    cmd = [gcc, "-O3", "-o", str(exe), str(src_dir / C_SOURCE), *SUNDIALS_LIBS]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        first = (proc.stderr.strip().splitlines() or ["?"])[0]
+        return None, f"build failed (is libsundials-dev installed?): {first}"
+    return exe, "built with " + " ".join(Path(c).name if i == 0 else c for i, c in enumerate(cmd))
+
+
+def _write_c_input(path: Path, runs, grid, rtol, atol, bound, repeats, store) -> None:
+    with open(path, "wb") as fh:
+        np.array([len(runs), grid.size, repeats, int(store)], dtype="<i8").tofile(fh)
+        np.array([rtol, atol, bound], dtype="<f8").tofile(fh)
+        np.asarray(grid, dtype="<f8").tofile(fh)
+        for p, y0, breaks, forces in runs:
+            np.asarray(p, "<f8").tofile(fh)
+            np.asarray(y0, "<f8").tofile(fh)
+            np.array([len(forces)], dtype="<i8").tofile(fh)
+            np.asarray(breaks, "<f8").tofile(fh)
+            np.asarray(forces, "<f8").ravel().tofile(fh)
+
+
+def run_cvode(exe: Path, workdir: Path, runs, grid, rtol, atol, bound=1e4, repeats=1,
+              store=True) -> dict[str, Any]:
+    """Run the C reference on packed runs; timings, per-run outcomes and run 0's samples."""
+    inp, outp = workdir / "in.bin", workdir / "out.bin"
+    _write_c_input(inp, runs, grid, rtol, atol, bound, repeats, store)
+    proc = subprocess.run([str(exe), "run", str(inp), str(outp)], capture_output=True, text=True,
+                          check=True)
+    info = json.loads(proc.stdout)
+    raw = outp.read_bytes()
+    rec = np.dtype([("i", "<i8", 6), ("f", "<f8", 10)])
+    outc = np.frombuffer(raw[: rec.itemsize * len(runs)], dtype=rec)
+    info["status"] = outc["i"][:, 0].copy()
+    info["nfev"] = outc["i"][:, 1].copy()
+    info["njev"] = outc["i"][:, 2].copy()
+    info["nsteps"] = outc["i"][:, 4].copy()
+    if store:
+        n_out = int(outc["i"][0, 5])
+        samples = np.frombuffer(raw[rec.itemsize * len(runs):], dtype="<f8").reshape(n_out, 10)
+        info["t"], info["Y"] = samples[:, 0].copy(), samples[:, 1:].copy()
+    return info
+
+
+def cvode_micro(exe: Path, calls: int) -> dict[str, float]:
+    proc = subprocess.run([str(exe), "micro", str(calls)], capture_output=True, text=True,
+                          check=True)
+    return json.loads(proc.stdout)
+
+
+# ---------------------------------------------------------------------------
+# fast-path measurements
+# ---------------------------------------------------------------------------
+
+
+def _times(fn: Callable[[], Any], repeats: int) -> list[float]:
+    out = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - start)
+    return out
+
+
+def _summary(times: list[float]) -> dict[str, float]:
+    return {"min_s": min(times), "median_s": statistics.median(times), "repeats": len(times)}
+
+
+def _paper_arrays(k2: float, t_final: float):
+    from shiptrack.model.vessel import monohull_32m_ocr
+    from shiptrack.sim.compiled.params import initial_state, pack_params
+    from shiptrack.world.reference import paper_reference
+
+    p = pack_params(monohull_32m_ocr(), paper_reference(), k2)
+    y0 = initial_state([5.0, 5.0, 0.5], [0.0, 0.0, 0.0])
+    return p, y0, np.array([0.0, t_final]), np.zeros((1, 3))
+
+
+def _single_runs(cfg: BenchConfig, exe: Path | None, workdir: Path, log) -> list[dict]:
+    from shiptrack.sim.compiled.api import integrate_arrays
+    from shiptrack.sim.compiled.params import pack_options
+    from shiptrack.sim.continuous import output_grid
+
+    grid = output_grid(cfg.t_final, 0.01)
+    rows = []
+    for k2 in (-3e6, -10.0):
+        p, y0, breaks, forces = _paper_arrays(k2, cfg.t_final)
+        tight = integrate_arrays(p, y0, breaks, forces, grid, pack_options(1e-14, 1e-14))[2]
+        for tol in (1e-8, 1e-10):
+            opts = pack_options(tol, tol)
+            row: dict[str, Any] = {"scenario": "paper-fig1", "k2": k2, "rtol": tol, "atol": tol}
+            code, t, Y, st = integrate_arrays(p, y0, breaks, forces, grid, opts)
+            times = _times(
+                functools.partial(integrate_arrays, p, y0, breaks, forces, grid, opts),
+                cfg.repeats,
+            )
+            row["fast"] = {**_summary(times), "nfev": int(st[0]), "njev": int(st[1]),
+                           "steps": int(st[3]), "status": code,
+                           "pos_err_m": float(np.abs(Y[:, :2] - tight[:, :2]).max())}
+            scipy_times, nfev, Ys = [], 0, None
+            for _ in range(cfg.scipy_repeats):
+                Ys, nfev, wall = scipy_baseline(p, y0, cfg.t_final, grid, tol, tol,
+                                                cfg.scipy_budget_s)
+                scipy_times.append(wall)
+                if Ys is None:
+                    break
+            row["scipy_lsoda_python"] = {
+                **_summary(scipy_times), "nfev": nfev, "completed": Ys is not None,
+                "pos_err_m": None if Ys is None else float(np.abs(Ys[:, :2] - tight[:, :2]).max()),
+            }
+            if exe is not None:
+                c = run_cvode(exe, workdir, [(p, y0, breaks, forces)], grid, tol, tol,
+                              repeats=cfg.repeats)
+                row["c_cvode"] = {
+                    "min_s": c["min_s"], "median_s": c["median_s"], "repeats": c["repeats"],
+                    "nfev": int(c["nfev"][0]), "njev": int(c["njev"][0]),
+                    "steps": int(c["nsteps"][0]), "status": int(c["status"][0]),
+                    "pos_err_m": float(np.abs(c["Y"][:, :2] - tight[: len(c["Y"]), :2]).max()),
+                }
+            fast_t = row["fast"]["min_s"]
+            row["speedup_vs_scipy"] = (row["scipy_lsoda_python"]["min_s"] / fast_t
+                                       if Ys is not None else None)
+            row["speedup_vs_c"] = row["c_cvode"]["min_s"] / fast_t if "c_cvode" in row else None
+            rows.append(row)
+            log(_single_line(row))
+    return rows
+
+
+def _latency(cfg: BenchConfig, exe: Path | None) -> dict[str, Any]:
+    from numba import njit
+
+    from shiptrack.sim.compiled import kernels as K
+
+    p, y0, _, _ = _paper_arrays(-3e6, 60.0)
+    y = np.array([5, 5, 0.5, 0.1, 0.2, 0.01, 0.1, 0.2, 0.3])
+    tw, dy, tau = np.zeros(3), np.empty(9), np.empty(3)
+    eta, th = y[:3].copy(), y[6:].copy()
+    n = cfg.latency_calls
+
+    @njit
+    def loop_rhs(n, y, p, tw, dy):
+        acc = 0.0
+        for i in range(n):
+            K.rhs(i * 1e-6, y, p, tw, dy)
+            acc += dy[0]
+        return acc
+
+    @njit
+    def loop_ctrl(n, eta, th, p, tau):
+        acc = 0.0
+        for i in range(n):
+            K.controller_step(i * 1e-6, eta, th, p, tau)
+            acc += tau[0]
+        return acc
+
+    @njit
+    def loop_jac(n, y, p):
+        J = np.empty((9, 9))
+        w = np.empty(K.N_WORK)
+        d = np.empty(9)
+        acc = 0.0
+        for i in range(n):
+            K.jacobian(i * 1e-6, y, p, J, w, d)
+            acc += J[0, 2]
+        return acc
+
+    loop_rhs(10, y, p, tw, dy)
+    loop_ctrl(10, eta, th, p, tau)
+    loop_jac(10, y, p)
+
+    def per_call(fn, calls, reps=5):
+        return 1e9 * min(_times(fn, reps)) / calls
+
+    out: dict[str, Any] = {
+        "rhs_compiled_ns": per_call(lambda: loop_rhs(n, y, p, tw, dy), n),
+        "jacobian_compiled_ns": per_call(lambda: loop_jac(n // 4, y, p), n // 4),
+        "controller_compiled_ns": per_call(lambda: loop_ctrl(n, eta, th, p, tau), n),
+    }
+    m = max(1000, n // 20)
+    rhs, ctrl = K.rhs, K.controller_step
+
+    def py_rhs():
+        for _ in range(m):
+            rhs(1.0, y, p, tw, dy)
+
+    def py_ctrl():
+        for _ in range(m):
+            ctrl(1.0, eta, th, p, tau)
+
+    out["rhs_from_python_ns"] = per_call(py_rhs, m)
+    out["controller_from_python_ns"] = per_call(py_ctrl, m)
+    if exe is not None:
+        c = cvode_micro(exe, n * 5)
+        out["c_rhs_ns"], out["c_jacobian_ns"], out["c_controller_ns"] = (
+            c["rhs_ns"], c["jac_ns"], c["controller_ns"])
+        out["controller_compiled_over_c"] = out["controller_compiled_ns"] / c["controller_ns"]
+    return out
+
+
+def fig2_batch(n: int, t_final: float, seed: int = 2024):
+    """The benchmark batch: ``paper-fig1`` vessel and reference, k2 = -3e6, Figure-2 style.
+
+    Random initial pose ``[U(-10, 10) m, U(-10, 10) m, U(-1, 1) rad]``, at rest,
+    and a :class:`~shiptrack.world.disturbance.RandomHeldForce` of +-2e6 N, +-2e6 N,
+    +-2e7 N m held 0.1 s, seeded per run (:func:`shiptrack.sim.compiled.monte_carlo`).
+    """
+    import dataclasses
+
+    from shiptrack.control.controller import AtanTracking
+    from shiptrack.io.scenario import Scenario
+    from shiptrack.model.vessel import monohull_32m_ocr
+    from shiptrack.sim.compiled import monte_carlo
+    from shiptrack.sim.continuous import SimulationOptions
+    from shiptrack.world.reference import paper_reference
+
+    v = monohull_32m_ocr()
+    base = Scenario(vessel=v, reference=paper_reference(),
+                    controller=AtanTracking(v, -3e6, "output"), eta0=np.array([5.0, 5.0, 0.5]),
+                    nu0=np.zeros(3),
+                    options=SimulationOptions(t_final=t_final, rtol=1e-8, atol=1e-8))
+    runs = monte_carlo(base, n, seed=seed, magnitude=(2e6, 2e6, 2e7), hold=0.1)
+    return [dataclasses.replace(r, name=f"mc-{i}") for i, r in enumerate(runs)]
+
+
+def _batch(cfg: BenchConfig, exe: Path | None, workdir: Path, log) -> dict[str, Any]:
+    import numba
+
+    from shiptrack.sim.compiled.batch import _pack, run_packed
+
+    runs = fig2_batch(cfg.batch_runs, cfg.batch_t_final)
+    y0, p, breaks, forces, nseg, grid, opts = _pack(runs, t_stat=20.0)
+    small = run_packed(y0[:2], p[:2], breaks[:2], forces[:2], nseg[:2], grid, opts[:2])
+    del small  # compiles / loads the parallel kernel
+    out: dict[str, Any] = {"runs": cfg.batch_runs, "t_final_s": cfg.batch_t_final,
+                           "k2": -3e6, "hold_s": 0.1, "segments_per_run": int(nseg[0]),
+                           "rtol": 1e-8, "atol": 1e-8}
+    cores = numba.config.NUMBA_NUM_THREADS
+    configs = sorted({1, cores})
+    n = y0.shape[0]
+    edges = np.linspace(0, n, max(1, min(cfg.batch_blocks, n)) + 1).astype(int)
+    walls: dict[int, list[float]] = {t: [] for t in configs}
+    codes: dict[int, np.ndarray] = {}
+    steps: dict[int, np.ndarray] = {}
+    nfev: dict[int, np.ndarray] = {}
+    # The machine's speed drifts by 10-30 % over tens of seconds (other tenants,
+    # clocks).  So the batch runs in blocks, each block on 1 thread and then on all,
+    # and a configuration's time is the sum over the blocks: a slow spell hits both.
+    # Best of cfg.batch_repeats such passes, as for single runs.
+    for _ in range(cfg.batch_repeats):
+        total = dict.fromkeys(configs, 0.0)
+        parts: dict[int, list] = {t: [] for t in configs}
+        for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+            sl = slice(lo, hi)
+            for threads in configs:
+                res = run_packed(y0[sl], p[sl], breaks[sl], forces[sl], nseg[sl], grid,
+                                 opts[sl], threads=threads)
+                total[threads] += res.wall_time
+                parts[threads].append(res)
+        for threads in configs:
+            walls[threads].append(total[threads])
+            codes[threads] = np.concatenate([r.status_code for r in parts[threads]])
+            steps[threads] = np.concatenate([r.stats[:, 3] for r in parts[threads]])
+            nfev[threads] = np.concatenate([r.stats[:, 0] for r in parts[threads]])
+    for threads in configs:
+        best = min(walls[threads])
+        out[f"fast_{threads}_threads"] = {
+            "wall_s": best, "all_wall_s": walls[threads], "blocks": len(edges) - 1,
+            "runs_per_s": n / best, "ok": int((codes[threads] == 0).sum()),
+            "filter_singular": int((codes[threads] == 1).sum()),
+            "mean_steps": float(steps[threads].mean()),
+            "mean_nfev": float(nfev[threads].mean()),
+        }
+        log(f"  batch fast, {threads} thread(s): {n / best:9.1f} runs/s "
+            f"(best of {len(walls[threads])}: "
+            + ", ".join(f"{n / x:.1f}" for x in walls[threads]) + ")")
+    if len(configs) > 1:
+        same = np.array_equal(codes[configs[0]], codes[configs[-1]])
+        out["same_statuses_on_1_and_all_threads"] = bool(same)
+    out["cores"] = cores
+    one = out["fast_1_threads"]["runs_per_s"]
+    out["speedup_all_cores"] = out[f"fast_{cores}_threads"]["runs_per_s"] / one
+    nc = min(cfg.c_batch_runs, cfg.batch_runs)
+    if exe is not None and nc > 0:
+        packed = [(p[i], y0[i], breaks[i, : nseg[i] + 1], forces[i, : nseg[i]])
+                  for i in range(nc)]
+        c = run_cvode(exe, workdir, packed, grid, 1e-8, 1e-8, repeats=1, store=False)
+        out["c_cvode_1_thread"] = {
+            "runs": nc, "wall_s": c["min_s"], "runs_per_s": nc / c["min_s"],
+            "ok": int((c["status"] == 0).sum()), "mean_nfev": float(np.mean(c["nfev"])),
+            "mean_steps": float(np.mean(c["nsteps"])),
+        }
+        out["per_core_fast_over_c"] = one / out["c_cvode_1_thread"]["runs_per_s"]
+        log(f"  batch C/CVODE, 1 thread: {nc / c['min_s']:9.1f} runs/s ({nc} runs)")
+    return out
+
+
+# ---------------------------------------------------------------------------
+# end to end
+# ---------------------------------------------------------------------------
+
+_FLOOR = (
+    "import numpy, scipy.integrate, matplotlib; matplotlib.use('Agg'); import matplotlib.pyplot"
+)
+_COMPILE = [sys.executable, "-m", "shiptrack.sim.compiled.compile", "--quiet"]
+
+
+def _wall(cmd: list[str], env: dict[str, str]) -> tuple[float, int]:
+    start = time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, env=env)
+    return time.perf_counter() - start, proc.returncode
+
+
+def _wait_for_background_compilers(timeout: float = 300.0) -> None:
+    """Wait until no ``shiptrack.sim.compiled.compile`` process runs (Linux ``/proc``; else no-op).
+
+    A cold ``shiptrack run`` leaves one compiling in the background; warm
+    timings must not share the CPU with it.
+    """
+    proc = Path("/proc")
+    if not proc.is_dir():
+        return
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        busy = False
+        for entry in proc.iterdir():
+            if not entry.name.isdigit():
+                continue
+            try:
+                cmdline = (entry / "cmdline").read_bytes()
+            except OSError:
+                continue
+            if b"shiptrack.sim.compiled.compile" in cmdline:
+                busy = True
+                break
+        if not busy:
+            return
+        time.sleep(0.2)
+
+
+def _end_to_end(cfg: BenchConfig, workdir: Path) -> dict[str, Any]:
+    """Wall time of fresh interpreters: the import floor and ``shiptrack run paper-fig1``.
+
+    ``cli`` is the command as users type it (default engine ``auto``); the
+    targets apply to it.  ``cli_fast`` and ``cli_reference`` pin the engine,
+    for comparison.  Cold runs use an empty ``NUMBA_CACHE_DIR``, as right
+    after install: ``cli`` then runs the reference simulator while a detached
+    process compiles the kernels (the run does not wait for it), and
+    ``cli_fast`` compiles in the foreground before it simulates.  ``cli``'s
+    cold time is the best of ``cfg.e2e_cold_repeats`` such first runs, each
+    with its own empty cache (all are kept).  Warm runs follow once the cache
+    is complete and no compiler is running.  Without
+    ``cfg.e2e_cold`` (quick mode) only warm runs are timed, with numba's
+    default cache.
+    """
+    py = sys.executable
+    base_env = dict(os.environ, MPLBACKEND="Agg")
+    base_env.pop("SHIPTRACK_NO_BACKGROUND_COMPILE", None)
+    out: dict[str, Any] = {"python": py, "cold_cache": "empty NUMBA_CACHE_DIR"}
+    floors = [_wall([py, "-c", _FLOOR], base_env)[0] for _ in range(max(3, cfg.e2e_repeats))]
+    out["import_floor_s"] = min(floors)
+    out["import_floor_all_s"] = floors
+    floor = out["import_floor_s"]
+    run = [py, "-m", "shiptrack.cli", "run", "paper-fig1"]
+    commands = {
+        "cli": [*run, "--out", str(workdir / "e2e")],
+        "cli_fast": [*run, "--set", 'simulation.engine="fast"', "--out", str(workdir / "e2e-f")],
+        "cli_reference": [*run, "--set", 'simulation.engine="reference"',
+                          "--out", str(workdir / "e2e-r")],
+    }
+    for name, cmd in commands.items():
+        cold, codes = None, []
+        env = dict(base_env)
+        colds: list[float] = []
+        if cfg.e2e_cold and name != "cli_reference":
+            # Each cold run gets its own empty cache, as right after install; the
+            # compiler it leaves behind finishes before the next timing starts.
+            for k in range(cfg.e2e_cold_repeats if name == "cli" else 1):
+                env["NUMBA_CACHE_DIR"] = str(workdir / f"numba-cache-{name}-{k}")
+                wall, rc = _wall(cmd, env)
+                colds.append(wall)
+                codes.append(rc)
+                subprocess.run(_COMPILE, env=env, capture_output=True)  # cache complete
+                _wait_for_background_compilers()
+            cold = min(colds)
+        warm = [_wall(cmd, env) for _ in range(cfg.e2e_repeats)]
+        codes += [c for _, c in warm]
+        best = min(w for w, _ in warm)
+        out[name] = {
+            "command": "shiptrack " + " ".join(cmd[3:-2]),
+            "cold_s": cold, "cold_all_s": colds, "warm_s": best,
+            "warm_all_s": [w for w, _ in warm],
+            "exit_codes": codes,
+            "cold_over_floor": None if cold is None else cold / floor,
+            "warm_over_floor": best / floor,
+        }
+    return out
+
+
+# ---------------------------------------------------------------------------
+# report
+# ---------------------------------------------------------------------------
+
+
+def _s(x: float | None) -> str:
+    return "-" if x is None else f"{x:.2f} s"
+
+
+def _ms(x: float | None) -> str:
+    return "      -" if x is None else f"{1e3 * x:8.3f}"
+
+
+def _single_line(row: dict) -> str:
+    f, s, c = row["fast"], row["scipy_lsoda_python"], row.get("c_cvode")
+    parts = [f"  k2={row['k2']:<8g} rtol={row['rtol']:<6g}",
+             f"fast {_ms(f['min_s'])} ms (err {f['pos_err_m']:.1e} m)",
+             f"scipy {_ms(s['min_s']) if s['completed'] else '   >budget'} ms"]
+    if c:
+        parts.append(f"C/CVODE {_ms(c['min_s'])} ms (err {c['pos_err_m']:.1e} m)")
+    return " | ".join(parts)
+
+
+def _targets(res: dict) -> dict[str, Any]:
+    t: dict[str, Any] = {}
+    for row in res["single"]:
+        key = f"k2={row['k2']:g},rtol={row['rtol']:g}"
+        if row["rtol"] == 1e-8:
+            if row["speedup_vs_c"] is not None:
+                t[f"single {key}: >= 2x faster than C/CVODE"] = row["speedup_vs_c"] >= 2.0
+            if row["speedup_vs_scipy"] is not None:
+                t[f"single {key}: >= 25x faster than scipy"] = row["speedup_vs_scipy"] >= 25.0
+        elif row["speedup_vs_c"] is not None:
+            t[f"tight {key}: no slower than C/CVODE"] = row["speedup_vs_c"] >= 1.0
+    b = res["batch"]
+    if b["cores"] >= 2:
+        t["batch: >= 1.7x from 1 to 2 cores"] = b["speedup_all_cores"] >= 1.7
+    if "per_core_fast_over_c" in b:
+        t["batch: per-core throughput >= 2x C/CVODE"] = b["per_core_fast_over_c"] >= 2.0
+    lat = res["latency"]
+    t["controller step from Python <= 1 us"] = lat["controller_from_python_ns"] <= 1000.0
+    if "controller_compiled_over_c" in lat:
+        t["controller step compiled <= 2x C"] = lat["controller_compiled_over_c"] <= 2.0
+    e2e = res.get("end_to_end")
+    if e2e:
+        cli = e2e["cli"]
+        t["end-to-end shiptrack run paper-fig1 warm <= 2x floor"] = cli["warm_over_floor"] <= 2.0
+        if cli["cold_over_floor"] is not None:
+            t["end-to-end shiptrack run paper-fig1 cold <= 5x floor"] = (
+                cli["cold_over_floor"] <= 5.0
+            )
+    return t
+
+
+def format_table(res: dict) -> str:
+    """The single-run table of ``res`` as Markdown."""
+    lines = [
+        "| k2 | rtol=atol | fast path (ms, min/median) | scipy LSODA py (ms) "
+        "| C/CVODE (ms, min/median) | fast vs scipy | fast vs C | pos. error fast / C (m) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for row in res["single"]:
+        f, s, c = row["fast"], row["scipy_lsoda_python"], row.get("c_cvode")
+        cs = f"{1e3 * c['min_s']:.3f} / {1e3 * c['median_s']:.3f}" if c else "n/a"
+        ss = f"{1e3 * s['min_s']:.1f}" if s["completed"] else f"> {s['min_s']:.0f} s (stopped)"
+        vs = f"{row['speedup_vs_scipy']:.0f}x" if row["speedup_vs_scipy"] else "-"
+        vc = f"{row['speedup_vs_c']:.2f}x" if row["speedup_vs_c"] else "-"
+        ce = f"{c['pos_err_m']:.1e}" if c else "-"
+        lines.append(
+            f"| {row['k2']:g} | {row['rtol']:g} | {1e3 * f['min_s']:.3f} / "
+            f"{1e3 * f['median_s']:.3f} | {ss} | {cs} | {vs} | {vc} | "
+            f"{f['pos_err_m']:.1e} / {ce} |"
+        )
+    return "\n".join(lines)
+
+
+def run_bench(quick: bool = False, out: str | None = None, *,
+              log: Callable[[str], None] = print) -> dict[str, Any]:
+    """Run the benchmark, print a table, write JSON to ``out``; return the result dict.
+
+    Parameters
+    ----------
+    quick : bool
+        Small sizes (5 s runs, 8-run batch, warm end-to-end only...), for tests.
+    out : str, optional
+        Path of the JSON file to write.
+    log : callable
+        Where progress and the table go (default ``print``).
+
+    Returns
+    -------
+    dict
+        Keys: ``machine``, ``config``, ``jit_load_s``, ``c_reference``,
+        ``single``, ``latency``, ``batch``, ``end_to_end``, ``targets``,
+        ``table``.
+    """
+    import numba
+    import scipy
+
+    cfg = BenchConfig.quick() if quick else BenchConfig()
+    res: dict[str, Any] = {
+        "machine": {
+            "platform": platform.platform(), "processor": platform.processor(),
+            "cpu_count": os.cpu_count(), "python": platform.python_version(),
+            "numpy": np.__version__, "scipy": scipy.__version__, "numba": numba.__version__,
+        },
+        "quick": quick,
+        "config": cfg.__dict__.copy(),
+    }
+    from shiptrack.sim.compiled.api import warm_up
+
+    res["jit_load_s"] = warm_up()
+    log(f"shiptrack bench ({'quick' if quick else 'full'}): kernels ready in "
+        f"{res['jit_load_s']:.2f} s")
+    with tempfile.TemporaryDirectory(prefix="shiptrack-bench-") as tmp:
+        workdir = Path(tmp)
+        exe, why = build_cvode(workdir)
+        res["c_reference"] = {"available": exe is not None, "detail": why}
+        log(f"C/CVODE reference: {why}")
+        log("single runs (paper-fig1, 60 s):" if not quick else "single runs (quick):")
+        res["single"] = _single_runs(cfg, exe, workdir, log)
+        res["latency"] = _latency(cfg, exe)
+        log("latency: " + ", ".join(f"{k} {v:.1f}" for k, v in res["latency"].items()))
+        res["batch"] = _batch(cfg, exe, workdir, log)
+        if cfg.end_to_end:
+            res["end_to_end"] = _end_to_end(cfg, workdir)
+            e = res["end_to_end"]
+            log(f"end to end: floor {e['import_floor_s']:.2f} s; " + "; ".join(
+                f"{k} cold {_s(e[k]['cold_s'])} warm {_s(e[k]['warm_s'])}"
+                for k in ("cli", "cli_fast", "cli_reference")))
+    res["targets"] = _targets(res)
+    res["table"] = format_table(res)
+    log("")
+    log(res["table"])
+    log("")
+    for name, ok in res["targets"].items():
+        log(f"  [{'met' if ok else 'NOT met'}] {name}")
+    if out is not None:
+        Path(out).write_text(json.dumps(res, indent=2, default=_json_default))
+        log(f"wrote {out}")
+    return res
+
+
+def _json_default(x: Any) -> Any:
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m shiptrack.studies.bench")
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--out", default=None)
+    a = ap.parse_args()
+    run_bench(a.quick, a.out)
