@@ -13,7 +13,7 @@ import sys
 
 import numpy as np
 
-from shiptrack.model import vessel_library as lib
+from shiptrack.world import vessel_library as lib
 from shiptrack.control.controller import AtanTracking
 from shiptrack.world.environment import Environment, GaussMarkovCurrent, Waves, Wind
 from shiptrack.model.model_error import scale_plant

@@ -79,7 +79,7 @@ def test_wire_format_is_data_only(result):
     import numpy as np
 
     from shiptrack.io import figure_worker as fw
-    from shiptrack.io.plotting import PlotData
+    from shiptrack.sim.plotting import PlotData
 
     data = PlotData.of(result)
     arrays = {k: v for k, v in vars(data).items() if isinstance(v, np.ndarray)}

@@ -9,11 +9,11 @@ import pytest
 
 from shiptrack.control.controller import AtanTracking
 from shiptrack.control.sampled import SampledController
-from shiptrack.model import vessel_library as lib
 from shiptrack.model.model_error import random_plant, scale_plant
 from shiptrack.model.plant import Plant
 from shiptrack.model.vessel import monohull_32m
 from shiptrack.sim.sampled_loop import LoopOptions, simulate_sampled
+from shiptrack.world import vessel_library as lib
 from shiptrack.world.reference import paper_reference
 
 

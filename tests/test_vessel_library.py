@@ -9,7 +9,6 @@ import pytest
 
 from shiptrack.control.controller import AtanTracking
 from shiptrack.io.scenario import Scenario
-from shiptrack.model import vessel_library as lib
 from shiptrack.model.dynamics import (
     coriolis_earth_christoffel,
     coriolis_earth_eq3,
@@ -19,6 +18,7 @@ from shiptrack.model.dynamics import (
 )
 from shiptrack.model.vessel import monohull_32m, monohull_32m_ocr
 from shiptrack.sim.continuous import SimulationOptions, simulate_reference
+from shiptrack.world import vessel_library as lib
 from shiptrack.world.reference import Sinusoid
 
 NAMES = ["cybership2", "monohull-32m", "monohull-32m-ocr", "pettersen-nijmeijer-model-ship",

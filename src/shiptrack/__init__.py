@@ -25,7 +25,6 @@ from shiptrack.control.sampled import Measurement, SampledController
 from shiptrack.io.report import summarize
 from shiptrack.io.scenario import Scenario, builtin_names, load_scenario, scenario_from_dict
 from shiptrack.io.schema import ScenarioError
-from shiptrack.model import vessel_library
 from shiptrack.model.plant import Plant
 from shiptrack.model.vessel import Vessel, monohull_32m, monohull_32m_ocr, preset
 from shiptrack.seeds import derive_seeds
@@ -33,6 +32,7 @@ from shiptrack.sim.continuous import SimulationOptions
 from shiptrack.sim.engine import simulate
 from shiptrack.sim.result import SimulationResult, Status
 from shiptrack.sim.sampled_loop import LoopOptions, SampledResult, simulate_sampled
+from shiptrack.world import vessel_library
 from shiptrack.world.disturbance import NoDisturbance, RandomHeldForce
 from shiptrack.world.reference import Line, Sinusoid, paper_reference
 

@@ -12,7 +12,7 @@ The worker is a fresh interpreter (``python -m shiptrack.io.figure_worker``), no
 a fork, so it is safe on every platform and next to threads.  The message is
 data only: a JSON header (the title, the output directory) and the plotted
 arrays as an ``.npz`` read with ``allow_pickle=False``
-(:class:`shiptrack.io.plotting.PlotData`).  If the
+(:class:`shiptrack.sim.plotting.PlotData`).  If the
 worker cannot be started or dies, :meth:`FigureWorker.write` draws in the
 calling process instead, so no figure is lost.  ``SHIPTRACK_FIGURE_WORKER=0``
 turns the worker off.
@@ -104,7 +104,7 @@ class FigureWorker:
 
     def submit(self, result: SimulationResult, out_dir: Path) -> None:
         """Hand the result to the helper; returns at once (the helper draws meanwhile)."""
-        from shiptrack.io.plotting import PlotData
+        from shiptrack.sim.plotting import PlotData
 
         self._pending = (result, Path(out_dir))
         if self._proc is None:
@@ -127,7 +127,7 @@ class FigureWorker:
         RuntimeError
             When drawing failed in the helper for another reason.
         """
-        from shiptrack.io.output import write_figures
+        from shiptrack.sim.plotting import write_figures
 
         if self._pending is None:
             raise RuntimeError("collect() called before submit()")
@@ -174,8 +174,7 @@ def main() -> int:
     import matplotlib.figure  # noqa: F401  (the imports that overlap the run)
     import matplotlib.ticker  # noqa: F401
 
-    from shiptrack.io.output import write_figures
-    from shiptrack.io.plotting import PlotData
+    from shiptrack.sim.plotting import PlotData, write_figures
 
     try:
         header, arrays = _receive(stdin)

@@ -9,16 +9,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from shiptrack.io.report import summarize
+from shiptrack.sim.plotting import FIGURES, write_figures
 from shiptrack.sim.result import SimulationResult
 
 if TYPE_CHECKING:
     from shiptrack.io.figure_worker import FigureWorker
-    from shiptrack.io.plotting import PlotData
 
-__all__ = ["write_timeseries", "write_summary", "write_figures", "write_run"]
-
-FIGURES = {"errors": "errors.png", "track": "track.png", "controls": "controls.png"}
-
+__all__ = ["write_timeseries", "write_summary", "write_figures", "write_run", "FIGURES"]
 
 def write_timeseries(result: SimulationResult, path: Path) -> None:
     """CSV with a header of column names (units: ``result.units``)."""
@@ -30,19 +27,6 @@ def write_timeseries(result: SimulationResult, path: Path) -> None:
 def write_summary(summary: dict[str, Any], path: Path) -> None:
     """``summary.json`` (the summary carries the units of every time-series column)."""
     path.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
-
-
-def write_figures(result: SimulationResult | PlotData, out_dir: Path) -> list[Path]:
-    """Tracking errors, x-y track and controls as PNG files."""
-    from shiptrack.io.plotting import plot
-
-    paths = []
-    for kind, filename in FIGURES.items():
-        fig = plot(result, kind)
-        path = out_dir / filename
-        fig.savefig(path, dpi=110)
-        paths.append(path)
-    return paths
 
 
 def write_run(

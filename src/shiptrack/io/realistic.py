@@ -19,7 +19,6 @@ from shiptrack.io.schema import ScenarioError
 from shiptrack.model.model_error import random_plant, scale_plant
 from shiptrack.model.plant import Plant
 from shiptrack.model.vessel import Vessel
-from shiptrack.model.vessel_library import VesselRecord
 from shiptrack.sim.sampled_loop import LoopOptions
 from shiptrack.world.actuators import Actuators
 from shiptrack.world.disturbance import Disturbance, RandomHeldForce
@@ -32,6 +31,7 @@ from shiptrack.world.environment import (
 )
 from shiptrack.world.reference import Reference
 from shiptrack.world.sensors import Compass, Gnss, SensorSuite
+from shiptrack.world.vessel_library import VesselRecord
 
 __all__ = ["SampledSetup", "sampled_setup"]
 

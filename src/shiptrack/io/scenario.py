@@ -22,9 +22,9 @@ import numpy as np
 
 from shiptrack.control.controller import AtanTracking
 from shiptrack.io.schema import KEYS, ScenarioError, check_value
-from shiptrack.model import vessel_library
 from shiptrack.model.vessel import Vessel
 from shiptrack.sim.continuous import SimulationOptions
+from shiptrack.world import vessel_library
 from shiptrack.world.disturbance import Disturbance, NoDisturbance, RandomHeldForce
 from shiptrack.world.reference import Line, Reference, Sinusoid, paper_reference
 

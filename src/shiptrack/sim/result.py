@@ -16,7 +16,7 @@ if TYPE_CHECKING:
     import pandas as pd
     from matplotlib.figure import Figure
 
-    from shiptrack.io.scenario import Scenario
+    from shiptrack.sim.problem import Problem
 
 __all__ = ["Status", "SimulationResult", "COLUMNS"]
 
@@ -79,7 +79,7 @@ class SimulationResult:
         ``method``, ``filter_form``.
     wall_time : float
         Wall-clock seconds spent in :func:`shiptrack.simulate`.
-    scenario : Scenario
+    scenario : Problem
         What was simulated.
     """
 
@@ -97,7 +97,7 @@ class SimulationResult:
     message: str
     stats: dict[str, Any] = field(default_factory=dict)
     wall_time: float = 0.0
-    scenario: Scenario | None = None
+    scenario: Problem | None = None
 
     #: Column units, as :data:`COLUMNS`.
     units = COLUMNS
@@ -109,7 +109,7 @@ class SimulationResult:
 
     @classmethod
     def from_states(
-        cls, scenario: Scenario, t: Array, Y: Array, *, forces: Array, breaks: Array,
+        cls, scenario: Problem, t: Array, Y: Array, *, forces: Array, breaks: Array,
         status: Status, message: str, stats: dict[str, Any], wall_time: float,
     ) -> SimulationResult:
         """Build a result from raw closed-loop states ``Y = [eta, nu, z]`` (n, 9)."""
@@ -167,5 +167,5 @@ class SimulationResult:
 
     def plot(self, kind: str = "errors") -> Figure:
         """Plot the run: ``"errors"`` (paper Figure 1/2 style), ``"track"`` or ``"controls"``."""
-        from shiptrack.io import plotting
+        from shiptrack.sim import plotting
         return plotting.plot(self, kind)

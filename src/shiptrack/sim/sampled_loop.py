@@ -193,7 +193,7 @@ class SampledResult:
 
     def plot(self, kind: str = "errors"):
         """Plot the run: ``"errors"``, ``"track"`` or ``"controls"`` (commanded and applied)."""
-        from shiptrack.io import plotting
+        from shiptrack.sim import plotting
         return plotting.plot(self, kind)
 
     def rms_error(self, t_from: float = 0.0) -> Array:

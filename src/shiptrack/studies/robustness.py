@@ -34,7 +34,8 @@ class Case:
 
 def run_case(case: Case) -> dict[str, Any]:
     """Simulate one case; return its figures (plain data, for a process pool)."""
-    from shiptrack import load_scenario, simulate
+    from shiptrack.io.scenario import load_scenario
+    from shiptrack.sim.engine import simulate
 
     result = simulate(load_scenario(case.scenario, dict(case.overrides)))
     late = result.t >= case.rms_from

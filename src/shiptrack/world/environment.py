@@ -648,9 +648,9 @@ class Environment:
     random_force : RandomHeldForce, optional
         The paper's bounded random force (body frame).
     wind_coefficients : WindCoefficients, optional
-        The ship's wind-load data (e.g. from :mod:`shiptrack.model.vessel_library`).
+        The ship's wind-load data (e.g. from :mod:`shiptrack.world.vessel_library`).
     hull : HullBox, optional
-        The ship's wave-load box (e.g. from :mod:`shiptrack.model.vessel_library`).
+        The ship's wave-load box (e.g. from :mod:`shiptrack.world.vessel_library`).
     """
 
     current: ConstantCurrent | GaussMarkovCurrent | None = None

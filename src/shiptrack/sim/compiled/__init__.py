@@ -30,7 +30,7 @@ import importlib.util
 from typing import TYPE_CHECKING, Any
 
 from shiptrack.seeds import derive_seeds
-from shiptrack.sim.compiled.policy import unsupported
+from shiptrack.sim.compiled.coverage import unsupported
 
 if TYPE_CHECKING:
     from shiptrack.sim.compiled.api import is_compiled, simulate_fast, warm_up

@@ -10,13 +10,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from shiptrack.sim.compiled import kernels as _k
+from shiptrack.sim.compiled.cache import mark_compiled
+from shiptrack.sim.compiled.coverage import unsupported
 from shiptrack.sim.compiled.params import scenario_arrays
-from shiptrack.sim.compiled.policy import mark_compiled, unsupported
 from shiptrack.sim.continuous import output_grid
 from shiptrack.sim.result import SimulationResult, Status
 
 if TYPE_CHECKING:
-    from shiptrack.io.scenario import Scenario
+    from shiptrack.sim.problem import Problem
 
 __all__ = [
     "simulate_fast", "unsupported", "is_compiled", "integrate_arrays", "derived_signals",
@@ -150,7 +151,7 @@ def derived_signals(t: Array, Y: Array, p: Array) -> dict[str, Array]:
 
 
 def _result(
-    scenario: Scenario, t: Array, Y: Array, p: Array, breaks: Array, forces: Array,
+    scenario: Problem, t: Array, Y: Array, p: Array, breaks: Array, forces: Array,
     status: Status, stats: dict, wall: float,
 ) -> SimulationResult:
     """Wrap raw samples as a :class:`SimulationResult`."""
@@ -166,7 +167,7 @@ def _result(
     )
 
 
-def simulate_fast(scenario: Scenario) -> SimulationResult:
+def simulate_fast(scenario: Problem) -> SimulationResult:
     """Simulate a scenario on the compiled fast path.
 
     The same closed loop as :func:`shiptrack.simulate` (plant (1), control law
@@ -179,7 +180,7 @@ def simulate_fast(scenario: Scenario) -> SimulationResult:
 
     Parameters
     ----------
-    scenario : Scenario
+    scenario : Problem
         Its reference must be a :class:`~shiptrack.world.reference.Sinusoid` or
         :class:`~shiptrack.world.reference.Line`, and it must not be a sampled-data
         scenario (see :func:`unsupported`).

@@ -35,7 +35,7 @@ from shiptrack.sim.result import Status
 from shiptrack.world.disturbance import RandomHeldForce
 
 if TYPE_CHECKING:
-    from shiptrack.io.scenario import Scenario
+    from shiptrack.sim.problem import Problem
 
 __all__ = ["BatchResult", "simulate_batch", "monte_carlo", "run_packed"]
 
@@ -172,7 +172,7 @@ def run_packed(
     )
 
 
-def _pack(scenarios: Sequence[Scenario], t_stat: float):
+def _pack(scenarios: Sequence[Problem], t_stat: float):
     """Padded per-run arrays and the common grid of a list of scenarios."""
     first = scenarios[0].options
     for sc in scenarios:
@@ -206,7 +206,7 @@ def _pack(scenarios: Sequence[Scenario], t_stat: float):
 
 
 def simulate_batch(
-    scenarios: Sequence[Scenario],
+    scenarios: Sequence[Problem],
     *,
     store: str = "final",
     threads: int | None = None,
@@ -249,7 +249,7 @@ def simulate_batch(
 
 
 def monte_carlo(
-    base: Scenario,
+    base: Problem,
     n: int,
     *,
     seed: int = 0,
@@ -258,7 +258,7 @@ def monte_carlo(
     magnitude: Sequence[float] = (2e6, 2e6, 2e7),
     hold: float = 0.1,
     k2: float | None = None,
-) -> list[Scenario]:
+) -> list[Problem]:
     """Scenarios for a Monte-Carlo study in the style of the paper's Figure 2.
 
     Run ``i`` starts at rest at ``eta0 = [U(-a, a), U(-a, a), U(-b, b)]``
@@ -270,7 +270,7 @@ def monte_carlo(
 
     Parameters
     ----------
-    base : Scenario
+    base : Problem
         Vessel, reference, controller and options shared by all runs.
     n : int
         Number of runs.

@@ -14,8 +14,8 @@ from numpy.typing import NDArray
 from shiptrack.world.reference import Line, Reference, Sinusoid
 
 if TYPE_CHECKING:
-    from shiptrack.io.scenario import Scenario
     from shiptrack.model.vessel import Vessel
+    from shiptrack.sim.problem import Problem
 
 __all__ = [
     "pack_params", "pack_reference", "initial_state", "pack_options", "scenario_arrays",
@@ -118,7 +118,7 @@ def pack_options(
     )
 
 
-def scenario_arrays(scenario: Scenario) -> tuple[Array, Array, Array, Array, Array]:
+def scenario_arrays(scenario: Problem) -> tuple[Array, Array, Array, Array, Array]:
     """``(p, y0, breaks, forces, options)`` for one scenario."""
     opts = scenario.options
     ctrl = scenario.controller

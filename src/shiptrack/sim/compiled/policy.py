@@ -15,7 +15,6 @@ it exists, :func:`compiled` still asks numba's own cache
 
 from __future__ import annotations
 
-import hashlib
 import importlib.util
 import os
 import subprocess
@@ -24,93 +23,16 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from shiptrack.sim.compiled.cache import mark_compiled, marker_path
+from shiptrack.sim.compiled.coverage import unsupported
+
 if TYPE_CHECKING:
-    from shiptrack.io.scenario import Scenario
+    from shiptrack.sim.problem import Problem
 
 __all__ = [
     "unsupported", "compiled", "mark_compiled", "marker_path", "compiling",
     "release_compile_lock", "compile_in_background", "compile_if_missing",
 ]
-
-
-def unsupported(scenario: Scenario) -> str | None:
-    """Why the fast path cannot run ``scenario``, or None when it can.
-
-    The fast path covers the continuous closed loop of :func:`shiptrack.simulate`
-    with a :class:`~shiptrack.world.reference.Sinusoid` or
-    :class:`~shiptrack.world.reference.Line` reference and any piecewise-constant
-    disturbance; not the sampled-data loop (``scenario.sampled``), and not the
-    reference engine's own options (a ``solve_ivp`` method other than the
-    default BDF, the literal ``xi`` filter form).
-    """
-    from shiptrack.world.reference import Line, Sinusoid
-
-    if getattr(scenario, "sampled", None) is not None:
-        return "the sampled-data loop (scenario.sampled) is not compiled; use shiptrack.simulate"
-    if type(scenario.reference) not in (Sinusoid, Line):
-        # Exact types: the compiled path re-implements these two references, so a
-        # subclass with its own evaluate() must run on the reference engine.
-        return (
-            "the fast path supports Sinusoid and Line references, got "
-            f"{type(scenario.reference).__name__}"
-        )
-    opts = scenario.options
-    if opts.method != "BDF":
-        return (
-            f"options.method = {opts.method!r} selects a solve_ivp method of the reference "
-            'engine; the fast path has its own Radau IIA integrator (leave method = "BDF")'
-        )
-    if opts.filter_form == "xi":
-        return (
-            'options.filter_form = "xi" (the literal filter 25) is on the reference engine '
-            'only; the fast path integrates the theta form ("auto" or "theta")'
-        )
-    return None
-
-
-def _stamp(path: str | None) -> str:
-    if path is None:
-        return "-"
-    st = os.stat(path)
-    return f"{path}:{st.st_mtime_ns}:{st.st_size}"
-
-
-def marker_path() -> Path | None:
-    """Where the compile marker lives, or None when there is no writable place.
-
-    Beside numba's own cache: inside ``NUMBA_CACHE_DIR`` when it is set, else
-    in ``shiptrack/fast/__pycache__`` (numba's in-tree cache), else in the
-    user cache directory (``$XDG_CACHE_HOME/shiptrack`` or ``~/.cache/shiptrack``).
-    """
-    kernels = importlib.util.find_spec("shiptrack.sim.compiled.kernels")
-    numba = importlib.util.find_spec("numba")
-    if kernels is None or numba is None or kernels.origin is None:
-        return None
-    cache_dir = os.environ.get("NUMBA_CACHE_DIR", "")
-    key = "|".join((_stamp(kernels.origin), _stamp(numba.origin), sys.version, cache_dir))
-    name = f"shiptrack-compiled-{hashlib.sha256(key.encode()).hexdigest()[:20]}"
-    if cache_dir:
-        candidates = [Path(cache_dir)]
-    else:
-        xdg = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-        candidates = [Path(kernels.origin).parent / "__pycache__", Path(xdg) / "shiptrack"]
-    for directory in candidates:
-        probe = directory if directory.exists() else directory.parent
-        if os.access(probe, os.W_OK):
-            return directory / name
-    return None
-
-
-def mark_compiled() -> None:
-    """Record that the kernels are in numba's cache (after a compile or a cache load)."""
-    path = marker_path()
-    if path is None:
-        return
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.touch()
-    except OSError:
-        pass  # no marker: compiled() then asks numba's cache every time
 
 
 def compiled() -> bool:
@@ -205,7 +127,7 @@ def compile_in_background() -> subprocess.Popen | None:
     return proc
 
 
-def compile_if_missing(scenario: Scenario) -> bool:
+def compile_if_missing(scenario: Problem) -> bool:
     """Start :func:`compile_in_background` when ``scenario`` could use a cold fast path.
 
     ``shiptrack run`` calls this after it has written its outputs, so the

@@ -10,16 +10,23 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from shiptrack.sim.result import SimulationResult
+#: Anything with the :data:`PLOTTED` arrays, ``status``, ``success`` and ``scenario``:
+#: a ``SimulationResult`` or a ``SampledResult`` (not imported: the results import
+#: this module for their ``plot`` method).
+SimulationResult = Any
 
-__all__ = ["plot", "plot_errors", "plot_track", "plot_controls", "KINDS", "PlotData", "PLOTTED"]
+__all__ = [
+    "write_figures", "FIGURES", "plot", "plot_errors", "plot_track", "plot_controls", "KINDS",
+    "PlotData", "PLOTTED",
+]
 
 
 #: Most points drawn per line of the error and track plots; longer runs are strided
@@ -159,3 +166,18 @@ def plot(result: SimulationResult, kind: str = "errors") -> Figure:
         return KINDS[kind](result)
     except KeyError:
         raise ValueError(f"kind must be one of {sorted(KINDS)}, got {kind!r}") from None
+
+
+#: The PNG files of a run, by figure kind.
+FIGURES = {"errors": "errors.png", "track": "track.png", "controls": "controls.png"}
+
+
+def write_figures(result: SimulationResult | PlotData, out_dir: Path) -> list[Path]:
+    """Tracking errors, x-y track and controls as PNG files."""
+    paths = []
+    for kind, filename in FIGURES.items():
+        fig = plot(result, kind)
+        path = out_dir / filename
+        fig.savefig(path, dpi=110)
+        paths.append(path)
+    return paths

@@ -1,0 +1,49 @@
+"""What the compiled engine covers: pure Python, no numba (floor 4, below the engines).
+
+The compiled modules and :mod:`shiptrack.sim.engine` both ask :func:`unsupported`;
+only the engine chooses.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from shiptrack.sim.problem import Problem
+
+__all__ = ["unsupported"]
+
+
+def unsupported(scenario: Problem) -> str | None:
+    """Why the fast path cannot run ``scenario``, or None when it can.
+
+    The fast path covers the continuous closed loop of :func:`shiptrack.simulate`
+    with a :class:`~shiptrack.world.reference.Sinusoid` or
+    :class:`~shiptrack.world.reference.Line` reference and any piecewise-constant
+    disturbance; not the sampled-data loop (``scenario.sampled``), and not the
+    reference engine's own options (a ``solve_ivp`` method other than the
+    default BDF, the literal ``xi`` filter form).
+    """
+    from shiptrack.world.reference import Line, Sinusoid
+
+    if getattr(scenario, "sampled", None) is not None:
+        return "the sampled-data loop (scenario.sampled) is not compiled; use shiptrack.simulate"
+    if type(scenario.reference) not in (Sinusoid, Line):
+        # Exact types: the compiled path re-implements these two references, so a
+        # subclass with its own evaluate() must run on the reference engine.
+        return (
+            "the fast path supports Sinusoid and Line references, got "
+            f"{type(scenario.reference).__name__}"
+        )
+    opts = scenario.options
+    if opts.method != "BDF":
+        return (
+            f"options.method = {opts.method!r} selects a solve_ivp method of the reference "
+            'engine; the fast path has its own Radau IIA integrator (leave method = "BDF")'
+        )
+    if opts.filter_form == "xi":
+        return (
+            'options.filter_form = "xi" (the literal filter 25) is on the reference engine '
+            'only; the fast path integrates the theta form ("auto" or "theta")'
+        )
+    return None
