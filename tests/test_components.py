@@ -123,3 +123,24 @@ def test_shipped_components_satisfy_the_interfaces():
     assert isinstance(RandomHeldForce(1.0, 0.1), interfaces.PiecewiseDisturbance)
     assert isinstance(NoDisturbance(), interfaces.PiecewiseDisturbance)
     assert not isinstance(object(), interfaces.DiscreteController)
+
+
+def test_evaluate_many_equals_evaluate_and_respects_a_subclass():
+    import numpy as np
+
+    from shiptrack.world.reference import Line, Sinusoid, paper_reference
+
+    class Shifted(Sinusoid):
+        def evaluate(self, t):
+            eta_d, v, a = super().evaluate(t)
+            return eta_d + 1.0, v, a
+
+    t = np.linspace(0.0, 37.0, 41)
+    refs = (paper_reference(), Line([1.0, 2.0, 0.3], [0.5, -1.0, 0.01]),
+            Shifted(amplitude=[1, 2, 0.5], omega=0.3))
+    for ref in refs:
+        many = ref.evaluate_many(t)
+        for i, ti in enumerate(t):
+            one = ref.evaluate(float(ti))
+            for k in range(3):
+                np.testing.assert_allclose(many[k][i], one[k], rtol=1e-15, atol=1e-15)

@@ -197,29 +197,6 @@ def test_time_derivative_equals_complex_step_in_t(plant, model, ref):
         np.testing.assert_allclose(dfdt, expected, rtol=1e-11, atol=1e-11 * np.abs(expected).max())
 
 
-def test_derived_signals_equal_reference_formulas():
-    from shiptrack.sim.compiled.api import derived_signals
-
-    for plant, model, ref in ((FULL, OCR, paper_reference()), (OCR, OCR, LINE)):
-        sc = scenario(-3e6, vessel=plant, model=model, reference=ref)
-        p = scenario_arrays(sc)[0]
-        rng = np.random.default_rng(7)
-        states = list(random_states(rng, 12))
-        t = np.array([s[0] for s in states])
-        Y = np.array([s[1] for s in states])
-        sig = derived_signals(t, Y, p)
-        for i, (ti, yi, _) in enumerate(states):
-            eta_d, eta_d_dot, eta_d_ddot = ref.evaluate(ti)
-            np.testing.assert_array_equal(sig["eta_d"][i], eta_d)
-            e = law.tracking_error(yi[:3], eta_d)
-            np.testing.assert_allclose(sig["e"][i], e, rtol=0, atol=1e-15)
-            tau = law.control_law(model.M, model.D, yi[2], e, yi[6:], -3e6, eta_d_dot, eta_d_ddot)
-            np.testing.assert_allclose(
-                sig["tau"][i], tau, rtol=1e-11, atol=1e-9 * np.abs(tau).max()
-            )
-            np.testing.assert_allclose(sig["xi"][i], yi[6:] + 3e6 * (yi[:3] - eta_d), rtol=1e-15)
-
-
 def test_unsupported_reference_is_refused():
     class Circle(Reference):
         def evaluate(self, t):

@@ -116,11 +116,14 @@ class SimulationResult:
         ctrl, ref = scenario.controller, scenario.reference
         form = stats["filter_form"]
         eta, nu, z = Y[:, :3], Y[:, 3:6], Y[:, 6:9]
-        # The reference is evaluated sample by sample (its protocol takes a scalar t);
-        # the control law and V are evaluated on the whole stack of samples at once.
-        refs = [ref.evaluate(float(ti)) for ti in t]
-        eta_d, eta_d_dot, eta_d_ddot = (np.array([r[k] for r in refs]).reshape(-1, 3)
-                                        for k in range(3))
+        # The reference, the control law and V are evaluated on the whole stack of
+        # samples at once (a reference without evaluate_many, sample by sample).
+        if hasattr(ref, "evaluate_many"):
+            eta_d, eta_d_dot, eta_d_ddot = ref.evaluate_many(t)
+        else:
+            refs = [ref.evaluate(float(ti)) for ti in t]
+            eta_d, eta_d_dot, eta_d_ddot = (np.array([r[k] for r in refs]).reshape(-1, 3)
+                                            for k in range(3))
         seg = np.clip(np.searchsorted(breaks, t, side="right") - 1, 0, len(forces) - 1)
         tau_w = forces[seg]
         e_lift = eta - eta_d

@@ -11,7 +11,7 @@ import abc
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 __all__ = ["Reference", "Sinusoid", "Line", "paper_reference"]
 
@@ -34,6 +34,15 @@ class Reference(abc.ABC):
     @abc.abstractmethod
     def evaluate(self, t: float) -> tuple[Array, Array, Array]:
         """Return ``(eta_d, eta_d', eta_d'')`` at time ``t`` (s), each shape (3,)."""
+
+    def evaluate_many(self, t: ArrayLike) -> tuple[Array, Array, Array]:
+        """``(eta_d, eta_d', eta_d'')`` at each time of ``t`` (n,), each shape (n, 3).
+
+        The default calls :meth:`evaluate` once per time; the built-ins override it
+        with the same formulas on the whole stack.
+        """
+        refs = [self.evaluate(float(ti)) for ti in np.asarray(t, dtype=float).reshape(-1)]
+        return tuple(np.array([r[k] for r in refs]).reshape(-1, 3) for k in range(3))
 
     @property
     def max_speed(self) -> float:
@@ -72,6 +81,15 @@ class Sinusoid(Reference):
         a, w = self.amplitude, self.omega
         return self.offset + a * s, a * w * c, -a * w * w * s
 
+    def evaluate_many(self, t: ArrayLike) -> tuple[Array, Array, Array]:
+        if type(self).evaluate is not Sinusoid.evaluate:  # a subclass with its own formula
+            return super().evaluate_many(t)
+        tc = np.asarray(t, dtype=float).reshape(-1, 1)
+        arg = self.omega * tc + self.phase
+        s, c = np.sin(arg), np.cos(arg)
+        a, w = self.amplitude, self.omega
+        return self.offset + a * s, a * w * c, -a * w * w * s
+
     @property
     def max_speed(self) -> float:
         return float(np.linalg.norm(self.amplitude * self.omega))
@@ -98,6 +116,14 @@ class Line(Reference):
 
     def evaluate(self, t: float) -> tuple[Array, Array, Array]:
         return self.start + self.velocity * t, self.velocity.copy(), np.zeros(3)
+
+    def evaluate_many(self, t: ArrayLike) -> tuple[Array, Array, Array]:
+        if type(self).evaluate is not Line.evaluate:  # a subclass with its own formula
+            return super().evaluate_many(t)
+        tc = np.asarray(t, dtype=float).reshape(-1, 1)
+        n = tc.shape[0]
+        return (self.start + self.velocity * tc, np.tile(self.velocity, (n, 1)),
+                np.zeros((n, 3)))
 
     @property
     def max_speed(self) -> float:

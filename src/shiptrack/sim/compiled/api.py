@@ -20,7 +20,7 @@ if TYPE_CHECKING:
     from shiptrack.sim.problem import Problem
 
 __all__ = [
-    "simulate_fast", "unsupported", "is_compiled", "integrate_arrays", "derived_signals",
+    "simulate_fast", "unsupported", "is_compiled", "integrate_arrays",
     "status_of", "warm_up", "METHOD",
 ]
 
@@ -97,73 +97,21 @@ def integrate_arrays(
     return int(status), out_t[:n], out_y[:n], stats
 
 
-def derived_signals(t: Array, Y: Array, p: Array) -> dict[str, Array]:
-    """Reference, wrapped error, command, filter states and ``V`` on the samples (numpy).
-
-    Vectorised over samples, the same formulas as
-    :meth:`SimulationResult.from_states`: ``eta_d`` (exactly the reference's
-    arithmetic), ``e`` with ``e_3`` wrapped, ``tau`` of control law (16) in the
-    body-frame form of :mod:`shiptrack.sim.compiled.kernels`, ``theta``,
-    ``xi = theta - k2 e_lift`` (eq 24) and ``V`` of eq (13) with the
-    controller's ``M``.
-    """
-    tc = t[:, None]
-    amp, om = p[_k.P_AMP:_k.P_AMP + 3], p[_k.P_OMEGA:_k.P_OMEGA + 3]
-    c1 = p[_k.P_C1:_k.P_C1 + 3]
-    arg = om * tc + p[_k.P_PHASE:_k.P_PHASE + 3]
-    sn = np.sin(arg)
-    eta_d = p[_k.P_C0:_k.P_C0 + 3] + c1 * tc + amp * sn
-    vd = c1 + amp * om * np.cos(arg)
-    ad = -amp * om * om * sn
-    eta, nu, theta = Y[:, 0:3], Y[:, 3:6], Y[:, 6:9]
-    e_lift = eta - eta_d
-    e = e_lift.copy()
-    e[:, 2] = e[:, 2] - 2.0 * np.pi * np.floor((e[:, 2] + np.pi) / (2.0 * np.pi))
-    k2 = p[_k.P_K2]
-    Mc = p[_k.P_MC:_k.P_MC + 9].reshape(3, 3)
-    Dc = p[_k.P_DC:_k.P_DC + 9].reshape(3, 3)
-    with np.errstate(all="ignore"):
-        Ae = np.arctan(e)
-        Ce = 1.0 / (1.0 + e * e)
-        Cf = np.cos(theta) ** 2
-        g = k2 * theta / Cf + Ae
-        al = -theta - Ae + vd
-        br = Ce * (-theta - Ae) + Cf * (-theta + Ae) - ad
-        c, s = np.cos(eta[:, 2]), np.sin(eta[:, 2])
-
-        def body(w: Array) -> Array:
-            return np.stack((c * w[:, 0] + s * w[:, 1], -s * w[:, 0] + c * w[:, 1], w[:, 2]), 1)
-
-        G, be, B = body(g), body(al), body(br)
-        Bs = B + np.stack((-be[:, 2] * be[:, 1], be[:, 2] * be[:, 0], np.zeros_like(c)), 1)
-        q = be @ Mc[:2].T
-        cb = np.stack((-q[:, 1] * be[:, 2], q[:, 0] * be[:, 2],
-                       q[:, 1] * be[:, 0] - q[:, 0] * be[:, 1]), 1)
-        tau = -G - Bs @ Mc.T + cb + be @ Dc.T
-        e_dot = np.stack((c * nu[:, 0] - s * nu[:, 1], s * nu[:, 0] + c * nu[:, 1], nu[:, 2]),
-                         1) - vd
-        sb = body(np.arctan(e) + theta + e_dot)
-        V = (0.5 * np.einsum("ni,ij,nj->n", sb, Mc, sb)
-             + (e * Ae - 0.5 * np.log1p(e * e)).sum(1)
-             + (theta * np.tan(theta) + np.log(np.cos(theta))).sum(1))
-    return {"eta_d": eta_d, "e": e, "tau": tau, "theta": theta.copy(),
-            "xi": theta - k2 * e_lift, "V": V}
-
-
 def _result(
     scenario: Problem, t: Array, Y: Array, p: Array, breaks: Array, forces: Array,
     status: Status, stats: dict, wall: float,
 ) -> SimulationResult:
-    """Wrap raw samples as a :class:`SimulationResult`."""
-    sig = derived_signals(t, Y, p)
-    seg = np.clip(np.searchsorted(breaks, t, side="right") - 1, 0, len(forces) - 1)
+    """Wrap raw samples ``[eta, nu, theta]`` as a :class:`SimulationResult`.
+
+    The derived signals (reference, wrapped error, command of law (16), ``xi``
+    and ``V``) come from :meth:`SimulationResult.from_states`, the readable
+    engine's own post-processing: one source for those formulas.
+    """
     ctrl = scenario.controller
-    return SimulationResult(
-        t=t, eta=Y[:, 0:3].copy(), nu=Y[:, 3:6].copy(), eta_d=sig["eta_d"], e=sig["e"],
-        tau=sig["tau"], tau_w=forces[seg], theta=sig["theta"], xi=sig["xi"], V=sig["V"],
-        status=status,
-        message=_message(status, float(t[-1]), ctrl.k2, scenario.options.divergence_bound),
-        stats=stats, wall_time=wall, scenario=scenario,
+    message = _message(status, float(t[-1]), ctrl.k2, scenario.options.divergence_bound)
+    return SimulationResult.from_states(
+        scenario, t, Y, forces=forces, breaks=breaks, status=status, message=message,
+        stats={**stats, "filter_form": "theta"}, wall_time=wall,
     )
 
 
