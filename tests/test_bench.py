@@ -11,7 +11,7 @@ import pytest
 
 pytest.importorskip("numba")
 
-from shiptrack.studies.bench import python_rhs, run_bench  # noqa: E402
+from shiptrack.studies.bench import paper_problem, readable_rhs, run_bench  # noqa: E402
 
 
 def test_quick_bench_writes_json_with_expected_keys(tmp_path):
@@ -45,19 +45,16 @@ def test_quick_bench_writes_json_with_expected_keys(tmp_path):
     assert result["table"] == data["table"]
 
 
-def test_python_baseline_rhs_matches_compiled_rhs():
+def test_the_scipy_baseline_integrates_the_readable_engines_rhs():
     import numpy as np
 
-    from shiptrack.model.vessel import Vessel
     from shiptrack.sim.compiled import kernels as K
     from shiptrack.sim.compiled.params import pack_params
-    from shiptrack.world.reference import paper_reference
 
-    v = Vessel(M=[[120e3, 1e3, 0], [1e3, 1779e3, 5e4], [0, 5e4, 636e5]],
-               D=[215e2, 497e2, 802e4])
-    p = pack_params(v, paper_reference(), -3e6)
-    f = python_rhs(p)
+    problem = paper_problem(-3e6, 10.0)
+    f = readable_rhs(problem)
     f.tau_w[:] = [1e5, -2e5, 3e6]
+    p = pack_params(problem.vessel, problem.reference, -3e6)
     y = np.array([5.0, 5.0, 7.0, 0.1, 0.2, 0.01, 0.1, 0.2, 0.3])
     dy = np.empty(9)
     K.rhs(1.3, y, p, np.array(f.tau_w), dy)

@@ -4,8 +4,8 @@
 
 * single runs of ``paper-fig1`` (k2 = -3e6) and its k2 = -10 variant, 60 s, at
   ``rtol = atol = 1e-8`` and ``1e-10``: the compiled fast path
-  (:mod:`shiptrack.sim.compiled`), a naive ``scipy.integrate.solve_ivp`` LSODA with a
-  pure-Python scalar right-hand side, and, where gcc and SUNDIALS'
+  (:mod:`shiptrack.sim.compiled`), a naive ``scipy.integrate.solve_ivp`` LSODA on the readable
+  engine's own right-hand side, and, where gcc and SUNDIALS'
   development files are present, the C/CVODE reference ``bench/
   closed_loop_cvode.c``; wall time min and median over repeats, right-hand
   side evaluations, position error against a tight reference, ratios;
@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import functools
 import json
-import math
 import os
 import platform
 import shutil
@@ -42,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["run_bench", "BenchConfig", "python_rhs", "scipy_baseline"]
+__all__ = ["run_bench", "BenchConfig", "readable_rhs", "paper_problem", "scipy_baseline"]
 
 C_SOURCE = "closed_loop_cvode.c"
 SUNDIALS_LIBS = (
@@ -80,67 +79,39 @@ class BenchConfig:
 
 
 # ---------------------------------------------------------------------------
-# the naive scipy baseline: solve_ivp LSODA with a pure-Python scalar RHS
+# the naive scipy baseline: solve_ivp LSODA on the readable engine's RHS
 # ---------------------------------------------------------------------------
 
 
-def python_rhs(p: np.ndarray) -> Callable[[float, Any], list[float]]:
-    """The closed loop as a scalar pure-Python function (``math`` only), for scipy.
+def paper_problem(k2: float, t_final: float):
+    """The paper's Figure-1 set-up as a :class:`~shiptrack.io.scenario.Scenario` (OCR reading)."""
+    from shiptrack.control.controller import AtanTracking
+    from shiptrack.io.scenario import Scenario
+    from shiptrack.model.vessel import monohull_32m_ocr
+    from shiptrack.sim.continuous import SimulationOptions
+    from shiptrack.world.reference import paper_reference
 
-    The same equations as :func:`shiptrack.sim.compiled.kernels.rhs` (body-frame form
-    of control law (16), filter (12) for ``theta``); ``p`` is the packed
-    parameter vector.  Returns ``f(t, y)``; the disturbance is ``f.tau_w``.
+    v = monohull_32m_ocr()
+    return Scenario(vessel=v, reference=paper_reference(), controller=AtanTracking(v, k2),
+                    eta0=np.array([5.0, 5.0, 0.5]), nu0=np.zeros(3),
+                    options=SimulationOptions(t_final=t_final))
+
+
+def readable_rhs(problem) -> Callable[[float, Any], Any]:
+    """The readable engine's own right-hand side (theta form) for ``problem``.
+
+    The naive baseline integrates exactly what :func:`shiptrack.sim.continuous.
+    simulate_reference` integrates, so the closed-loop equations are not written
+    again here.  The disturbance is ``f.tau_w`` (zero).
     """
-    P = [float(x) for x in p]
-    M, Mi, D, k2 = P[0:9], P[9:18], P[18:27], P[27]
-    c0, c1, amp, om, ph = P[28:31], P[31:34], P[34:37], P[37:40], P[40:43]
-    Mc, Dc = P[43:52], P[52:61]
-    tau_w = [0.0, 0.0, 0.0]
-    two_pi = 2.0 * math.pi
+    from shiptrack.sim.continuous import _ClosedLoop
 
-    def f(t: float, y) -> list[float]:
-        x, yy, psi, u, v, r, th0, th1, th2 = (float(q) for q in y)
-        eta, th = (x, yy, psi), (th0, th1, th2)
-        Ae, Cf, g, al, br, vd = [0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3
-        for i in range(3):
-            arg = om[i] * t + ph[i]
-            s = math.sin(arg)
-            d = c0[i] + c1[i] * t + amp[i] * s
-            vd[i] = c1[i] + amp[i] * om[i] * math.cos(arg)
-            ad = -amp[i] * om[i] * om[i] * s
-            e = eta[i] - d
-            if i == 2:
-                e = e - two_pi * math.floor((e + math.pi) / two_pi)
-            Ae[i] = math.atan(e)
-            Ce = 1.0 / (1.0 + e * e)
-            Cf[i] = math.cos(th[i]) ** 2
-            g[i] = k2 * th[i] / Cf[i] + Ae[i]
-            al[i] = -th[i] - Ae[i] + vd[i]
-            br[i] = Ce * (-th[i] - Ae[i]) + Cf[i] * (-th[i] + Ae[i]) - ad
-        c, s = math.cos(psi), math.sin(psi)
-        G = (c * g[0] + s * g[1], -s * g[0] + c * g[1], g[2])
-        be = (c * al[0] + s * al[1], -s * al[0] + c * al[1], al[2])
-        B = (c * br[0] + s * br[1], -s * br[0] + c * br[1], br[2])
-        qc0 = Mc[0] * be[0] + Mc[1] * be[1] + Mc[2] * be[2]
-        qc1 = Mc[3] * be[0] + Mc[4] * be[1] + Mc[5] * be[2]
-        cb = (-qc1 * be[2], qc0 * be[2], qc1 * be[0] - qc0 * be[1])
-        Bs = (B[0] - be[2] * be[1], B[1] + be[2] * be[0], B[2])
-        q0 = M[0] * u + M[1] * v + M[2] * r
-        q1 = M[3] * u + M[4] * v + M[5] * r
-        cn = (-q1 * r, q0 * r, q1 * u - q0 * v)
-        nu = (u, v, r)
-        force = []
-        for a in range(3):
-            tau = (-G[a] - sum(Mc[3 * a + k] * Bs[k] for k in range(3)) + cb[a]
-                   + sum(Dc[3 * a + k] * be[k] for k in range(3)))
-            force.append(tau + tau_w[a] - cn[a] - sum(D[3 * a + k] * nu[k] for k in range(3)))
-        nud = [sum(Mi[3 * a + k] * force[k] for k in range(3)) for a in range(3)]
-        xd, yd = c * u - s * v, s * u + c * v
-        rates = (xd, yd, r)
-        thd = [Cf[i] * (Ae[i] - th[i]) + k2 * (Ae[i] + th[i] + rates[i] - vd[i]) for i in range(3)]
-        return [xd, yd, r, nud[0], nud[1], nud[2], thd[0], thd[1], thd[2]]
+    loop = _ClosedLoop(problem, "theta")
 
-    f.tau_w = tau_w  # type: ignore[attr-defined]
+    def f(t: float, y):
+        return loop.rhs(t, y)
+
+    f.tau_w = loop.tau_w  # type: ignore[attr-defined]
     return f
 
 
@@ -149,16 +120,16 @@ class _Deadline(Exception):
 
 
 def scipy_baseline(
-    p: np.ndarray, y0: np.ndarray, t_final: float, grid: np.ndarray, rtol: float, atol: float,
+    problem, y0: np.ndarray, t_final: float, grid: np.ndarray, rtol: float, atol: float,
     budget_s: float,
 ) -> tuple[np.ndarray | None, int, float]:
-    """``solve_ivp(method="LSODA")`` on :func:`python_rhs`, no Jacobian (scipy's own).
+    """``solve_ivp(method="LSODA")`` on :func:`readable_rhs`, no Jacobian (scipy's own).
 
     Returns ``(Y on grid or None if over budget, nfev, wall seconds)``.
     """
     from scipy.integrate import solve_ivp
 
-    f = python_rhs(p)
+    f = readable_rhs(problem)
     deadline = time.perf_counter() + budget_s
     calls = [0]
 
@@ -302,7 +273,8 @@ def _single_runs(cfg: BenchConfig, exe: Path | None, workdir: Path, log) -> list
                            "pos_err_m": float(np.abs(Y[:, :2] - tight[:, :2]).max())}
             scipy_times, nfev, Ys = [], 0, None
             for _ in range(cfg.scipy_repeats):
-                Ys, nfev, wall = scipy_baseline(p, y0, cfg.t_final, grid, tol, tol,
+                Ys, nfev, wall = scipy_baseline(paper_problem(k2, cfg.t_final), y0,
+                                                cfg.t_final, grid, tol, tol,
                                                 cfg.scipy_budget_s)
                 scipy_times.append(wall)
                 if Ys is None:
