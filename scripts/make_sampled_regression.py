@@ -1,8 +1,10 @@
 """Store the readable sampled loop's outputs as regression data (issue 8).
 
-Run once, at the commit *before* the loop was rebuilt from blocks::
+Run once, at the commit *before* the loop was rebuilt from blocks (c4bedbf or
+its parent cc3101f; the loop code is the same)::
 
-    python scripts/make_sampled_regression.py
+    git worktree add /tmp/before cc3101f
+    PYTHONPATH=/tmp/before/src python scripts/make_sampled_regression.py
 
 It writes ``tests/data/sampled_regression.npz``: for each case of
 :data:`CASES` (a built-in scenario plus ``--set`` overrides), the per-tick
@@ -44,8 +46,12 @@ CASES: dict[str, tuple[str, list[str]]] = {
         "simulation.t_final=40.0", "model_error.m_scale=1.3", "model_error.d_scale=0.7",
         "model_error.rel_std=0.1", "model_error.seed=5", "wind.gusts=false",
     ]),
-    "fig2-sampled-high-gain": ("paper-fig2", [
-        'simulation.loop="sampled"', "simulation.t_final=10.0", "controller.rate=20.0",
+    # The paper's random force at a gain whose sampled loop is not chaotic.  (At the
+    # paper's k2 = -5e6 and 20 Hz the sampled loop amplifies a 1e-7 m perturbation to
+    # 0.5 m within 10 s -- rtol 1e-8 against 1e-11 -- so no engine can be compared
+    # with stored outputs there; tests/test_compiled_sampled.py checks it statistically.)
+    "fig2-sampled": ("paper-fig2", [
+        'simulation.loop="sampled"', "simulation.t_final=20.0", "controller.k2=-10.0",
     ]),
     "monohull-explicit": ("realistic-monohull", [
         "simulation.t_final=20.0", 'controller.gain_form="explicit"',
@@ -61,8 +67,11 @@ FIELDS = ("t", "eta", "nu", "eta_d", "e", "position_measured", "heading_measured
 
 
 def main(out: str = "tests/data/sampled_regression.npz") -> None:
-    commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True,
-                            text=True).stdout.strip()
+    import shiptrack
+
+    src = Path(shiptrack.__file__).resolve().parents[2]
+    commit = subprocess.run(["git", "-C", str(src), "rev-parse", "HEAD"],
+                            capture_output=True, text=True).stdout.strip()
     arrays: dict[str, np.ndarray] = {}
     meta: dict[str, object] = {"commit": commit, "cases": {}}
     for name, (base, overrides) in CASES.items():

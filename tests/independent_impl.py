@@ -657,6 +657,8 @@ class SampledRun:
     heading_measured: np.ndarray
     tau_command: np.ndarray
     tau_applied: np.ndarray
+    tau_env: np.ndarray
+    current: np.ndarray
     stats: dict
 
 
@@ -734,8 +736,10 @@ def simulate_sampled_oracle(spec: SampledSpec) -> SampledRun:
                 truth[k] = state.copy()
 
     store(0.0, y)
-    rec = {k: [] for k in ("t", "eta", "nu", "theta", "used", "pos", "hdg", "cmd", "app")}
+    rec = {k: [] for k in ("t", "eta", "nu", "theta", "used", "pos", "hdg", "cmd", "app", "env",
+                           "cur")}
     nfev = 0
+    time_sat, time_ramp = np.zeros(3), np.zeros(3)
     for n in range(n_last + 1):
         t = n * h
         meas = {}
@@ -775,6 +779,8 @@ def simulate_sampled_oracle(spec: SampledSpec) -> SampledRun:
         rec["hdg"].append(meas.get("compass", np.nan) if spec.compass is not None else np.nan)
         rec["cmd"].append(cmd)
         rec["app"].append(tau_a.copy())
+        rec["env"].append(env.force(t, y[:3], y[3:], t))
+        rec["cur"].append(np.array(env.current(t)))
         if n == n_last or ctrl.stopped:
             break
         t1 = (n + 1) * h
@@ -797,6 +803,7 @@ def simulate_sampled_oracle(spec: SampledSpec) -> SampledRun:
             ramp = np.isfinite(R) & (np.abs(gap) > np.where(np.isfinite(R), R * T, 0.0))
             mode = np.where(ramp, 1, np.where((T > 0) & ~instant, 2, 0))
             direction = np.sign(gap)
+            time_sat += h * (np.abs(cmd) > lim)
         for a, b in zip(edges[:-1], edges[1:]):
             t0 = a
             while t0 < b - 1e-13:
@@ -808,6 +815,7 @@ def simulate_sampled_oracle(spec: SampledSpec) -> SampledRun:
                 sol = solve_ivp(rhs, (t0, b), z0, method="Radau", rtol=spec.rtol, atol=scale,
                                 events=events or None)
                 nfev += sol.nfev
+                time_ramp += (mode == 1) * (sol.t[-1] - t0)
                 if sol.status < 0:
                     raise RuntimeError(sol.message)
                 z = sol.y[:, -1]
@@ -829,6 +837,7 @@ def simulate_sampled_oracle(spec: SampledSpec) -> SampledRun:
             store(b, y)
     arr = {k: np.array(v, dtype=float) for k, v in rec.items()}
     stats = {"n_clipped": ctrl.n_clipped, "n_position_missing": ctrl.n_pos_missing,
-             "n_heading_missing": ctrl.n_hdg_missing, "nfev": nfev}
+             "n_heading_missing": ctrl.n_hdg_missing, "nfev": nfev,
+             "time_saturated": time_sat, "time_rate_limited": time_ramp}
     return SampledRun(arr["t"], arr["eta"], arr["nu"], arr["theta"], arr["used"], arr["pos"],
-                      arr["hdg"], arr["cmd"], arr["app"], stats)
+                      arr["hdg"], arr["cmd"], arr["app"], arr["env"], arr["cur"], stats)

@@ -4,6 +4,17 @@
 ``scripts/make_sampled_regression.py`` at the commit it records, with the
 readable loop of that commit.  Every engine that runs sampled scenarios must
 reproduce it: positions within 1e-9 m for the readable loop.
+
+One case differs on purpose: ``fig2-sampled`` has the paper's random force, which
+the old loop applied with the *next* hold's value at the end point of each
+integration piece (a right-continuous lookup at ``t = b``, where DOP853 has a stage
+of weight 0.045).  The fix (``hold_time`` in
+:meth:`shiptrack.world.environment.EnvironmentRealisation.force`) moves that run
+by the old error: measured at this case's default tolerances, the old loop was
+2.07e-6 m from its own rtol = atol = 1e-12 solution and spent 110,209 right-hand
+sides; the fixed loop is 7e-13 m from it with 6,490 (and the two tight solutions
+agree to 6e-10 m).  The test bounds the change by 5e-6 m and checks that it is not
+zero.
 """
 
 from __future__ import annotations
@@ -23,7 +34,7 @@ META = json.loads(str(STORED["meta"]))
 
 def test_the_data_was_made_before_the_rebuild():
     # The commit the data was made at predates the block rebuild of the loop.
-    assert META["commit"].startswith("cc3101f")
+    assert META["commit"][:7] in ("cc3101f", "c4bedbf")
     assert len(META["cases"]) >= 8
 
 
@@ -38,13 +49,18 @@ def test_readable_loop_reproduces_stored_outputs(name):
     t = STORED[f"{name}/t"]
     assert res.t.shape == t.shape
     np.testing.assert_array_equal(res.t, t)
-    np.testing.assert_allclose(res.eta[:, :2], STORED[f"{name}/eta"][:, :2], rtol=0, atol=1e-9)
-    np.testing.assert_allclose(res.eta[:, 2], STORED[f"{name}/eta"][:, 2], rtol=0, atol=1e-9)
-    np.testing.assert_allclose(res.nu, STORED[f"{name}/nu"], rtol=0, atol=1e-9)
-    np.testing.assert_allclose(res.theta, STORED[f"{name}/theta"], rtol=0, atol=1e-8)
+    fixed = name == "fig2-sampled"  # the random-force fix, see the module docstring
+    tol = 5e-6 if fixed else 1e-9
+    gap = np.abs(res.eta[:, :2] - STORED[f"{name}/eta"][:, :2]).max()
+    assert gap <= tol, gap
+    if fixed:
+        assert gap > 1e-9, "the random-force fix should have moved this run"
+    np.testing.assert_allclose(res.eta[:, 2], STORED[f"{name}/eta"][:, 2], rtol=0, atol=tol)
+    np.testing.assert_allclose(res.nu, STORED[f"{name}/nu"], rtol=0, atol=tol)
+    np.testing.assert_allclose(res.theta, STORED[f"{name}/theta"], rtol=0, atol=10 * tol)
     scale = np.maximum(np.abs(STORED[f"{name}/tau_command"]).max(axis=0), 1.0)
     np.testing.assert_allclose(res.tau_command / scale, STORED[f"{name}/tau_command"] / scale,
-                               rtol=0, atol=1e-8)
+                               rtol=0, atol=10 * tol)
     np.testing.assert_array_equal(res.saturated, STORED[f"{name}/saturated"])
     np.testing.assert_array_equal(np.isnan(res.position_measured),
                                   np.isnan(STORED[f"{name}/position_measured"]))

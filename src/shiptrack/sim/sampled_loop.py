@@ -129,8 +129,9 @@ class SampledResult:
     theta : ndarray (n, 3)
         Filter variable ``Atan f`` after the step.
     tau_command, tau_applied : ndarray (n, 3)
-        Commanded force and the force the actuators apply just after the tick
-        (N, N, N m): ``clip(command)`` without lag or rate limit.
+        Commanded force and the force the thrusters apply at the tick (N, N,
+        N m): the actuator state at the start of the hold (with lag and rate
+        limit), or the command itself when there are no actuators.
     tau_env : ndarray (n, 3)
         Environmental force at the tick (wind, waves, drift, random), body frame.
     current : ndarray (n, 2)
@@ -370,11 +371,14 @@ def simulate_sampled(
     report = report_of(controller, cstate)
     oreport = None
 
-    def rhs_factory(t_seg0: float, seg, held: Array):
+    def rhs_factory(t_seg0: float, seg, held: Array, hold_time: float):
+        # hold_time lies inside the piece: the random force keeps the piece's own
+        # value up to the piece's end point (where a right-continuous lookup at t
+        # would already give the next hold's value).
         def rhs(t: float, s: Array) -> Array:
             eta, nu = s[:3], s[3:]
             tau = seg(t - t_seg0) if seg is not None else held
-            tau_total = tau + env.force(t, eta, nu)
+            tau_total = tau + env.force(t, eta, nu, hold_time)
             nu_dot = plant.acceleration(nu, tau_total, env.current_velocity(t), eta[2])
             return np.concatenate((rotation(eta[2]) @ nu, nu_dot))
         return rhs
@@ -445,12 +449,12 @@ def simulate_sampled(
         inside = (env.breakpoints > t) & (env.breakpoints < t1)
         cuts = np.concatenate((cuts, env.breakpoints[inside]))
         edges = np.concatenate(([t], np.unique(cuts), [t1]))
-        rhs = rhs_factory(t, seg, command)
         failed = None
         too_fast = False
         for a, b in zip(edges[:-1], edges[1:]):
             if b - a <= 1e-14:
                 continue
+            rhs = rhs_factory(t, seg, command, 0.5 * (a + b))
             try:
                 with np.errstate(all="ignore"):
                     sol = solve_ivp(rhs, (a, b), y, method=opts.method, rtol=opts.rtol,

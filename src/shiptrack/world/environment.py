@@ -92,8 +92,16 @@ class EnvironmentRealisation:
         """Earth-frame current ``[V_x, V_y]`` at ``t``, m/s."""
         return np.zeros(2) if self.current is None else self.current.velocity(t)
 
-    def components(self, t: float, eta: ArrayLike, nu: ArrayLike) -> dict[str, Array]:
-        """Each body-frame force (N, N, N m) at time ``t`` and state ``eta, nu``."""
+    def components(
+        self, t: float, eta: ArrayLike, nu: ArrayLike, hold_time: float | None = None
+    ) -> dict[str, Array]:
+        """Each body-frame force (N, N, N m) at time ``t`` and state ``eta, nu``.
+
+        The random force is piecewise constant and right-continuous: at a
+        breakpoint it takes the next hold's value.  An integrator that works on
+        one piece between breakpoints passes ``hold_time``, any time inside the
+        piece, so that the piece's own value is used up to its end point.
+        """
         eta = np.asarray(eta, dtype=float)
         out = {"wind": np.zeros(3), "wave": np.zeros(3), "drift": np.zeros(3),
                "random": np.zeros(3)}
@@ -105,13 +113,19 @@ class EnvironmentRealisation:
             if self.drift_coefficient > 0:
                 out["drift"] = drift_force(self.hull, self.waves, eta[2], self.drift_coefficient)
         if self.force_values.size:
-            i = int(np.searchsorted(self.force_breaks, t, side="right")) - 1
+            at = t if hold_time is None else hold_time
+            i = int(np.searchsorted(self.force_breaks, at, side="right")) - 1
             out["random"] = self.force_values[min(max(i, 0), len(self.force_values) - 1)]
         return out
 
-    def force(self, t: float, eta: ArrayLike, nu: ArrayLike) -> Array:
-        """Total environmental body-frame force (current excluded: it acts through damping)."""
-        return sum(self.components(t, eta, nu).values())
+    def force(
+        self, t: float, eta: ArrayLike, nu: ArrayLike, hold_time: float | None = None
+    ) -> Array:
+        """Total environmental body-frame force (current excluded: it acts through damping).
+
+        ``hold_time``: see :meth:`components`.
+        """
+        return sum(self.components(t, eta, nu, hold_time).values())
 
 
 @dataclass(frozen=True, eq=False)
