@@ -137,3 +137,57 @@ def test_no_upward_import(module):
 
 def test_the_sampled_loop_imports_no_concrete_controller():
     assert not any(t.startswith("shiptrack.control") for t in GRAPH["shiptrack.sim.sampled_loop"])
+
+
+# -- docs/architecture.md names only what exists ------------------------------------------
+
+DOC = Path(__file__).resolve().parents[1] / "docs" / "architecture.md"
+
+
+def _resolve(dotted: str):
+    import importlib
+
+    parts = dotted.split(".")
+    for i in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:i]))
+        except ImportError:
+            continue
+        for name in parts[i:]:
+            obj = getattr(obj, name)
+        return obj
+    raise ImportError(dotted)
+
+
+def test_every_name_in_the_architecture_page_exists():
+    import re
+
+    text = DOC.read_text()
+    names = set(re.findall(r"`(shiptrack(?:\.\w+)+)`", text))
+    assert len(names) > 40
+    missing = []
+    for name in sorted(names):
+        try:
+            _resolve(name)
+        except (ImportError, AttributeError):
+            missing.append(name)
+    assert missing == []
+    tests = set(re.findall(r"`(tests/\w+\.py)`", text))
+    root = DOC.parents[1]
+    assert tests and all((root / t).exists() for t in tests), tests
+
+
+def test_the_equation_table_cites_equations_the_code_cites():
+    """Each readable form listed for a paper equation names that equation in its docstring."""
+    import inspect
+    import re
+
+    rows = [r for r in DOC.read_text().splitlines() if r.startswith("| eq")]
+    assert len(rows) >= 12
+    for row in rows:
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        numbers = re.findall(r"\d+", cells[0])
+        for name in re.findall(r"`(shiptrack(?:\.\w+)+)`", cells[1]):
+            obj = _resolve(name)
+            doc = (inspect.getdoc(obj) or "") + (inspect.getdoc(inspect.getmodule(obj)) or "")
+            assert any(re.search(rf"\b{n}\b", doc) for n in numbers), (name, numbers)

@@ -396,7 +396,7 @@ def test_simulate_auto_uses_the_fast_path_once_compiled(monkeypatch):
     api.warm_up()
     assert policy.compiled()  # warm_up wrote the marker and numba's cache has the kernels
     assert simulate_auto(sc).stats["method"] == "radau5-compiled"
-    monkeypatch.setattr(policy, "compiled", lambda: False)
+    monkeypatch.setattr(policy, "compiled", lambda group="continuous": False)
     started = []
     monkeypatch.setattr(policy, "compile_in_background", lambda: started.append(1) or 1)
     monkeypatch.delenv("SHIPTRACK_NO_BACKGROUND_COMPILE", raising=False)
@@ -499,7 +499,7 @@ def test_cli_auto_engine_compiles_in_the_background_when_cold(tmp_path, capsys, 
     from shiptrack.sim.compiled import policy
 
     started = []
-    monkeypatch.setattr(policy, "compiled", lambda: False)
+    monkeypatch.setattr(policy, "compiled", lambda group="continuous": False)
     monkeypatch.setattr(policy, "compile_in_background", lambda: started.append(1) or 1)
     monkeypatch.delenv("SHIPTRACK_NO_BACKGROUND_COMPILE", raising=False)
     args = ["run", "paper-fig1", "--no-figures", "--set", "simulation.t_final=0.5"]
@@ -509,12 +509,12 @@ def test_cli_auto_engine_compiles_in_the_background_when_cold(tmp_path, capsys, 
     assert "not compiled yet" in out and "compiling the fast path in the background" in out
     summary = json.loads((tmp_path / "cold" / "summary.json").read_text())
     assert summary["solver"]["method"] == "BDF"
-    monkeypatch.setattr(policy, "compiled", lambda: True)
+    monkeypatch.setattr(policy, "compiled", lambda group="continuous": True)
     assert main([*args, "--out", str(tmp_path / "warm")]) == 0
     assert started == [1]
     summary = json.loads((tmp_path / "warm" / "summary.json").read_text())
     assert summary["solver"]["method"] == "radau5-compiled"
-    monkeypatch.setattr(policy, "compiled", lambda: False)
+    monkeypatch.setattr(policy, "compiled", lambda group="continuous": False)
     monkeypatch.setattr(policy, "compiling", lambda: True)  # an earlier run's compiler
     monkeypatch.setattr(policy, "compile_in_background",
                         lambda: None if policy.compiling() else started.append(1))
@@ -523,7 +523,7 @@ def test_cli_auto_engine_compiles_in_the_background_when_cold(tmp_path, capsys, 
     assert "an earlier run is compiling it" in out and started == [1]
     assert "compiling the fast path in the background (about" not in out
     ref_only = [*args, "--set", 'simulation.method="LSODA"', "--out", str(tmp_path / "lsoda")]
-    monkeypatch.setattr(policy, "compiled", lambda: False)
+    monkeypatch.setattr(policy, "compiled", lambda group="continuous": False)
     assert main(ref_only) == 0 and started == [1]  # not covered: nothing to compile for
     assert "does not cover this scenario" in capsys.readouterr().out
 
@@ -534,7 +534,8 @@ def test_cli_auto_engine_compiles_in_the_background_when_cold(tmp_path, capsys, 
         (['simulation.engine="fast"', 'simulation.method="LSODA"'], "simulation.method"),
         (['simulation.engine="fast"', 'simulation.filter_form="xi"',
           "controller.k2=-10.0"], "simulation.filter_form"),
-        (['simulation.engine="fast"', 'simulation.loop="sampled"'], "simulation.engine"),
+        (['simulation.engine="fast"', 'simulation.loop="sampled"', 'simulation.method="BDF"'],
+         "simulation.method"),
     ],
 )
 def test_engine_fast_refuses_what_it_does_not_implement(overrides, key, capsys):
@@ -562,4 +563,7 @@ def test_compile_command_reports_the_cache(capsys):
 
     assert main(["compile"]) == 0
     out = capsys.readouterr().out
-    assert out.startswith("shiptrack fast path ") and " in " in out and out.endswith(" s\n")
+    lines = out.splitlines()
+    assert lines[0].startswith("shiptrack compiled continuous loop (Radau IIA): ")
+    assert lines[1].startswith("shiptrack compiled sampled-data loop: ")
+    assert all(" in " in line and line.endswith(" s") for line in lines)

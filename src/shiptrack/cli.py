@@ -37,7 +37,7 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", type=Path, default=None,
                      help="output directory (default: out/<scenario name>)")
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    sub.add_parser("compile", help="compile the fast path into numba's cache now (about 12 s "
+    sub.add_parser("compile", help="compile the fast paths into numba's cache now (about 40 s "
                    "once; shiptrack run otherwise does it in the background)")
     sub.add_parser("scenarios", help="list the built-in scenarios")
     show = sub.add_parser("show", help="print a built-in scenario's TOML")
@@ -59,7 +59,11 @@ def _engine_line(scenario, result) -> str:
     """Which simulator ran, and why (the ``auto`` engine picks one)."""
     method = result.stats.get("method", "?")
     if scenario.sampled is not None:
-        return f"sampled-data loop (plant: {method})"
+        if result.stats.get("engine") == "compiled":
+            return f"compiled sampled-data loop ({method} between ticks)"
+        line = f"readable sampled-data loop (scipy {scenario.sampled.options.method} between ticks)"
+        why = result.stats.get("engine_reason")
+        return line + (f"; {why}" if why else "")
     if method == "radau5-compiled":
         return "compiled Radau IIA (fast path)"
     line = f"reference (scipy {method})"
@@ -125,12 +129,12 @@ def _run_with(args: argparse.Namespace, start: float, scenario, out: Path, worke
     print(f"  engine: {_engine_line(scenario, result)}")
     print(f"  wrote {out}/ (timeseries.csv, summary.json"
           f"{', figures' if not args.no_figures else ''}) in {total:.2f} s")
-    if scenario.sampled is None and scenario.options.engine == "auto":
+    if scenario.options.engine == "auto":
         from shiptrack.sim.compiled.policy import compile_if_missing
 
         # After the outputs, so that this run does not share the CPU with the compiler.
         if compile_if_missing(scenario):
-            print("  compiling the fast path in the background (about 12 s, once); "
+            print("  compiling the fast path in the background (12-40 s, once); "
                   "later runs use it")
     return EXIT_OK if result.success else EXIT_RUN_FAILED
 

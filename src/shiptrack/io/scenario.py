@@ -24,6 +24,7 @@ from shiptrack.control.controller import AtanTracking
 from shiptrack.io.schema import KEYS, ScenarioError, check_value
 from shiptrack.model.vessel import Vessel
 from shiptrack.sim.continuous import SimulationOptions
+from shiptrack.sim.options import EXPLICIT_METHODS as COMPILED_SAMPLED_METHODS
 from shiptrack.world import vessel_library
 from shiptrack.world.disturbance import Disturbance, NoDisturbance, RandomHeldForce
 from shiptrack.world.reference import Line, Reference, Sinusoid, paper_reference
@@ -245,6 +246,14 @@ def scenario_from_dict(flat: dict[str, Any]) -> Scenario:
     reference = _reference(cfg, given)
     controller = AtanTracking(vessel, float(cfg["controller.k2"]), cfg["controller.feedback"])
     options = _options(cfg)
+    if (loop == "sampled" and cfg["simulation.engine"] == "fast"
+            and "simulation.method" in given
+            and cfg["simulation.method"] not in COMPILED_SAMPLED_METHODS):
+        raise ScenarioError(
+            "simulation.method", f"{cfg['simulation.method']!r} is a method of the readable "
+            'sampled loop only; with simulation.engine = "fast" use one of '
+            f"{', '.join(COMPILED_SAMPLED_METHODS)} (or leave it out: DOP853)"
+        )
     mag = np.asarray(cfg["disturbance.magnitude"], dtype=float)
     disturbance: Disturbance
     if np.any(mag > 0):
@@ -330,11 +339,6 @@ def _options(cfg: dict[str, Any]) -> SimulationOptions:
     if np.any(np.asarray(cfg["disturbance.magnitude"]) > 0) and t_final / hold > 1e6:
         raise ScenarioError(
             "disturbance.hold", f"gives {t_final / hold:.3g} segments; at most 1e6 are allowed"
-        )
-    if cfg["simulation.engine"] == "fast" and cfg["simulation.loop"] == "sampled":
-        raise ScenarioError(
-            "simulation.engine", 'the compiled path covers the continuous loop only; use '
-            '"reference" or "auto" with simulation.loop = "sampled"'
         )
     if cfg["simulation.engine"] == "fast" and cfg["simulation.loop"] == "continuous":
         for key, value, allowed in (

@@ -2,13 +2,14 @@
 
 Every engine sits below this module and none of them imports it:
 
-==========================  ==================================================
+==========================  =============================================================
 engine                      module
-==========================  ==================================================
+==========================  =============================================================
 continuous, readable        :func:`shiptrack.sim.continuous.simulate_reference`
 continuous, compiled        :func:`shiptrack.sim.compiled.api.simulate_fast`
 sampled, readable           :func:`shiptrack.sim.sampled_loop.simulate_sampled`
-==========================  ==================================================
+sampled, compiled           :func:`shiptrack.sim.compiled.sampled.simulate_sampled_compiled`
+==========================  =============================================================
 
 ``simulation.engine`` picks one: ``"reference"`` the readable engine,
 ``"fast"`` the compiled one, ``"auto"`` (default) the compiled one when it is in
@@ -27,7 +28,7 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import Any
 
-__all__ = ["simulate", "simulate_auto"]
+__all__ = ["simulate", "simulate_auto", "sampled_engine"]
 
 
 def simulate(scenario: Any) -> Any:
@@ -80,14 +81,51 @@ def simulate_auto(scenario: Any) -> Any:
     return simulate_reference(scenario)
 
 
-def _simulate_sampled(scenario: Any) -> Any:
-    """The sampled-data loop of ``scenario.sampled``, labelled with the scenario."""
-    from shiptrack.sim.sampled_loop import simulate_sampled
+def sampled_engine(scenario: Any) -> tuple[str, str | None]:
+    """Which engine runs ``scenario.sampled``: ``("compiled" | "readable", why)``.
 
+    ``why`` says why the readable loop runs under ``engine = "auto"`` (a block
+    the compiled loop does not cover, or kernels not compiled yet); it is None
+    otherwise.  ``engine = "fast"`` on a problem the compiled loop does not
+    cover raises ``TypeError`` with the reason.
+    """
+    engine = scenario.options.engine
+    if engine == "reference":
+        return "readable", None
+    from shiptrack.sim.compiled.coverage import unsupported
+
+    why = unsupported(scenario)
+    if engine == "fast":
+        if why is not None:
+            raise TypeError(f"the compiled sampled loop does not cover this run: {why}")
+        return "compiled", None
+    if why is not None:
+        return "readable", f"the compiled loop does not cover it: {why}"
+    from shiptrack.sim.compiled.policy import compiled
+
+    if not compiled("sampled"):
+        return "readable", "the compiled sampled loop is not compiled yet"
+    return "compiled", None
+
+
+def _simulate_sampled(scenario: Any) -> Any:
+    """The sampled-data loop of ``scenario.sampled`` on the engine ``options.engine`` picks.
+
+    The result is labelled with the scenario; ``stats["engine"]`` says which
+    engine ran and ``stats["engine_reason"]`` why the readable one did under
+    ``"auto"``.
+    """
     setup = scenario.sampled
-    result = simulate_sampled(
+    which, why = sampled_engine(scenario)
+    if which == "compiled":
+        from shiptrack.sim.compiled.sampled import simulate_sampled_compiled as run
+    else:
+        from shiptrack.sim.sampled_loop import simulate_sampled as run
+    result = run(
         setup.controller, setup.plant, scenario.eta0, scenario.nu0, sensors=setup.sensors,
         actuators=setup.actuators, environment=setup.environment, options=setup.options,
         reference=scenario.reference,
     )
+    if why is not None:
+        result.stats["engine_reason"] = why
     return replace(result, scenario=scenario)

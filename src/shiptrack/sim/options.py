@@ -6,8 +6,8 @@ import math
 import numbers
 from dataclasses import dataclass
 
-__all__ = ["SimulationOptions", "XI_FORM_MAX_GAIN", "SINGULAR_MARGIN", "METHODS",
-           "FILTER_FORMS", "ENGINES"]
+__all__ = ["EXPLICIT_METHODS", "SimulationOptions", "XI_FORM_MAX_GAIN", "SINGULAR_MARGIN",
+           "METHODS", "FILTER_FORMS", "ENGINES"]
 
 #: Largest ``|k2|`` at which ``filter_form="auto"`` integrates the literal xi form.
 XI_FORM_MAX_GAIN = 100.0
@@ -16,6 +16,8 @@ SINGULAR_MARGIN = 1e-6
 METHODS = ("LSODA", "BDF", "Radau", "RK45", "DOP853")
 FILTER_FORMS = ("auto", "theta", "xi")
 ENGINES = ("auto", "reference", "fast")
+#: The explicit Runge-Kutta pairs the compiled sampled loop integrates the plant with.
+EXPLICIT_METHODS = ("DOP853", "RK45", "RK23")
 
 
 @dataclass(frozen=True)

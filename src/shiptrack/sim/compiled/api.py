@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 
 from shiptrack.sim.compiled import kernels as _k
 from shiptrack.sim.compiled.cache import mark_compiled
-from shiptrack.sim.compiled.coverage import unsupported
+from shiptrack.sim.compiled.coverage import unsupported_continuous as unsupported
 from shiptrack.sim.compiled.params import scenario_arrays
 from shiptrack.sim.continuous import output_grid
 from shiptrack.sim.result import SimulationResult, Status

@@ -1,7 +1,8 @@
 """Compile the fast path's kernels into numba's on-disk cache.
 
 ``python -m shiptrack.sim.compiled.compile`` (or ``shiptrack compile``) does it in the
-foreground, about 12 s once per install; ``shiptrack run`` starts it detached
+foreground, about 12 s for the continuous loop and 20-30 s more for the sampled-data
+loop, once per install; ``shiptrack run`` starts it detached
 when the cache is empty (:func:`shiptrack.sim.compiled.api.compile_in_background`).
 """
 
@@ -18,17 +19,18 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m shiptrack.sim.compiled.compile")
     parser.add_argument("--quiet", action="store_true", help="print nothing")
     args = parser.parse_args(argv)
-    from shiptrack.sim.compiled import policy
-    from shiptrack.sim.compiled.api import is_compiled, warm_up
+    from shiptrack.sim.compiled import api, policy, sampled
 
-    was_cached = is_compiled()
+    engines = (("continuous loop (Radau IIA)", api), ("sampled-data loop", sampled))
     try:
-        seconds = warm_up()
+        for name, module in engines:  # the continuous path first: auto uses it soonest
+            was_cached = module.is_compiled()
+            seconds = module.warm_up()
+            if not args.quiet:
+                state = "loaded from the cache" if was_cached else "compiled into the cache"
+                print(f"shiptrack compiled {name}: {state} in {seconds:.2f} s", flush=True)
     finally:
         policy.release_compile_lock(os.getpid())
-    if not args.quiet:
-        state = "loaded from the cache" if was_cached else "compiled into the cache"
-        print(f"shiptrack fast path {state} in {seconds:.2f} s")
     return 0
 
 

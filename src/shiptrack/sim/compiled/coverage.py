@@ -11,23 +11,36 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from shiptrack.sim.problem import Problem
 
-__all__ = ["unsupported"]
+__all__ = ["unsupported", "unsupported_continuous"]
+
+
+def unsupported_continuous(scenario: Problem) -> str | None:
+    """Why the compiled continuous loop cannot run ``scenario``, or None when it can."""
+    if getattr(scenario, "sampled", None) is not None:
+        return ("the scenario is a sampled-data loop (scenario.sampled), which the compiled "
+                "continuous loop does not run; use shiptrack.simulate")
+    return unsupported(scenario)
 
 
 def unsupported(scenario: Problem) -> str | None:
     """Why the fast path cannot run ``scenario``, or None when it can.
 
-    The fast path covers the continuous closed loop of :func:`shiptrack.simulate`
-    with a :class:`~shiptrack.world.reference.Sinusoid` or
+    Continuous loop: the compiled Radau IIA path covers a
+    :class:`~shiptrack.world.reference.Sinusoid` or
     :class:`~shiptrack.world.reference.Line` reference and any piecewise-constant
-    disturbance; not the sampled-data loop (``scenario.sampled``), and not the
-    reference engine's own options (a ``solve_ivp`` method other than the
-    default BDF, the literal ``xi`` filter form).
+    disturbance, not the reference engine's own options (a ``solve_ivp`` method
+    other than the default BDF, the literal ``xi`` filter form).
+
+    Sampled-data loop (``scenario.sampled``): the compiled loop covers every
+    built-in block, by exact type, and the explicit methods DOP853, RK45 and RK23
+    (:func:`shiptrack.sim.compiled.sampled.unsupported_problem`).
     """
     from shiptrack.world.reference import Line, Sinusoid
 
     if getattr(scenario, "sampled", None) is not None:
-        return "the sampled-data loop (scenario.sampled) is not compiled; use shiptrack.simulate"
+        from shiptrack.sim.compiled.sampled import unsupported_problem
+
+        return unsupported_problem(scenario)
     if type(scenario.reference) not in (Sinusoid, Line):
         # Exact types: the compiled path re-implements these two references, so a
         # subclass with its own evaluate() must run on the reference engine.

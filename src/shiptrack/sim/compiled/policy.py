@@ -35,19 +35,23 @@ __all__ = [
 ]
 
 
-def compiled() -> bool:
-    """True when the compiled integrator is in numba's on-disk cache.
+def compiled(group: str = "continuous") -> bool:
+    """True when ``group``'s compiled engine is in numba's on-disk cache.
 
-    Without a marker (:func:`marker_path`) this answers False without
-    importing numba; with one it confirms with
-    :func:`shiptrack.sim.compiled.api.is_compiled`.  Where no marker can be written it
-    always asks numba.
+    ``group``: ``"continuous"`` or ``"sampled"``.  Without a marker
+    (:func:`marker_path`) this answers False without importing numba; with one
+    it confirms with the engine's ``is_compiled`` (numba's own cache index).
+    Where no marker can be written it always asks numba.
     """
     if importlib.util.find_spec("numba") is None:
         return False
-    path = marker_path()
+    path = marker_path(group)
     if path is not None and not path.exists():
         return False
+    if group == "sampled":
+        from shiptrack.sim.compiled import sampled
+
+        return sampled.is_compiled()
     from shiptrack.sim.compiled import api
 
     return api.is_compiled()
@@ -136,8 +140,9 @@ def compile_if_missing(scenario: Problem) -> bool:
     (:func:`unsupported`), the kernels are already compiled, a compiler is
     already running, or ``SHIPTRACK_NO_BACKGROUND_COMPILE`` is set.
     """
+    group = "continuous" if getattr(scenario, "sampled", None) is None else "sampled"
     if (os.environ.get("SHIPTRACK_NO_BACKGROUND_COMPILE")
             or importlib.util.find_spec("numba") is None
-            or unsupported(scenario) is not None or compiled()):
+            or unsupported(scenario) is not None or compiled(group)):
         return False
     return compile_in_background() is not None
