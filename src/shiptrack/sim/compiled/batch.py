@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -25,11 +25,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from shiptrack.control.controller import AtanTracking
-from shiptrack.seeds import derive_seeds
+from shiptrack.seeds import derive_key_seeds, derive_seeds
 from shiptrack.sim.compiled import kernels as _k
 from shiptrack.sim.compiled.api import status_of, unsupported
 from shiptrack.sim.compiled.kernels import N_STATE
 from shiptrack.sim.compiled.params import initial_state, pack_options, pack_params
+from shiptrack.sim.compiled.sampled_batch import SampledBatchResult, simulate_sampled_batch
 from shiptrack.sim.continuous import output_grid
 from shiptrack.sim.result import Status
 from shiptrack.world.disturbance import RandomHeldForce
@@ -211,29 +212,50 @@ def simulate_batch(
     store: str = "final",
     threads: int | None = None,
     t_stat: float = 0.0,
-) -> BatchResult:
+    chunk_size: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> BatchResult | SampledBatchResult:
     """Simulate many scenarios in one call, in parallel.
 
     Parameters
     ----------
     scenarios : sequence of Scenario
-        Any vessels, references (Sinusoid or Line), gains, initial states,
-        disturbances and tolerances; all with the same ``t_final`` and
-        ``output_dt``.
+        Continuous-loop scenarios: any vessels, references (Sinusoid or Line),
+        gains, initial states, disturbances and tolerances, all with the same
+        ``t_final`` and ``output_dt``.  Or sampled-data scenarios
+        (``simulation.loop = "sampled"``): any mix of seeds, gains, controller
+        rates, horizons, sensor and sea settings.  Not both in one call.
     store : {"final", "grid"}
-        ``"final"``: keep the last state and the error maxima only;
-        ``"grid"``: keep every sample of every run.
+        ``"final"``: keep the last state (continuous) or per-run statistics
+        (sampled) only; ``"grid"``: keep every sample of every run.
     threads : int, optional
         Number of threads (default: all cores numba sees).
     t_stat : float
-        ``err_max`` is taken over samples at ``t >= t_stat`` (s).
+        Error statistics are taken over samples at ``t >= t_stat`` (s).
+    chunk_size, progress :
+        Sampled batches only: runs per chunk, and ``progress(done, total)``
+        called after each chunk (:func:`shiptrack.sim.compiled.sampled_batch.
+        simulate_sampled_batch`, which also stops cleanly on Ctrl-C).
 
     Returns
     -------
-    BatchResult
-        Row ``i`` equals :func:`shiptrack.sim.compiled.simulate_fast` on
-        ``scenarios[i]``, bit for bit: the runs are independent.
+    BatchResult or SampledBatchResult
+        Row ``i`` equals the single run of ``scenarios[i]``
+        (:func:`shiptrack.sim.compiled.simulate_fast`, or the compiled sampled
+        loop), bit for bit: the runs are independent.
     """
+    sampled = [getattr(sc, "sampled", None) is not None for sc in scenarios]
+    if any(sampled):
+        if not all(sampled):
+            first = sampled.index(False)
+            raise TypeError(f"scenario {first}: a batch is all sampled-data or all continuous "
+                            "scenarios; this one is continuous and scenario "
+                            f"{sampled.index(True)} is sampled")
+        if store not in ("final", "grid"):
+            raise ValueError(f'store must be "final" or "grid", got {store!r}')
+        return simulate_sampled_batch(
+            scenarios, store="summary" if store == "final" else "runs", threads=threads,
+            t_stat=t_stat, chunk_size=chunk_size, progress=progress)
     if store not in ("final", "grid"):
         raise ValueError(f'store must be "final" or "grid", got {store!r}')
     if len(scenarios) == 0:
@@ -253,13 +275,23 @@ def monte_carlo(
     n: int,
     *,
     seed: int = 0,
-    position_spread: float = 10.0,
-    heading_spread: float = 1.0,
+    position_spread: float | None = None,
+    heading_spread: float | None = None,
     magnitude: Sequence[float] = (2e6, 2e6, 2e7),
     hold: float = 0.1,
     k2: float | None = None,
 ) -> list[Problem]:
     """Scenarios for a Monte-Carlo study in the style of the paper's Figure 2.
+
+    A sampled-data ``base`` (``simulation.loop = "sampled"``) gets new seeds for
+    every random block instead: each of :data:`SAMPLED_SEED_KEYS` that the base
+    uses (GNSS, compass, gyro, Gauss-Markov current, wind, waves, the random
+    force) is drawn per run by :func:`shiptrack.seeds.derive_key_seeds`, and the
+    scenario's ``config`` records them, so that run ``i`` can be repeated alone
+    with ``shiptrack run BASE --set gnss.seed=...``.  Its initial pose is the
+    base's, offset by uniform spreads only where they are given; ``magnitude``,
+    ``hold`` and ``k2`` are not used (set them on the base).  The plant of a
+    ``model_error.rel_std`` draw is not redrawn.
 
     Run ``i`` starts at rest at ``eta0 = [U(-a, a), U(-a, a), U(-b, b)]``
     (``a = position_spread`` m, ``b = heading_spread`` rad) and is disturbed by
@@ -276,8 +308,9 @@ def monte_carlo(
         Number of runs.
     seed : int
         Batch seed.
-    position_spread, heading_spread : float
-        Half-widths of the uniform initial pose, m and rad.
+    position_spread, heading_spread : float, optional
+        Half-widths of the uniform initial pose, m and rad (continuous default
+        10 m and 1 rad; sampled default 0: the base's pose).
     magnitude : sequence of 3 floats
         Disturbance bound per axis, N, N, N m.
     hold : float
@@ -285,6 +318,10 @@ def monte_carlo(
     k2 : float, optional
         Gain for every run (default: the base controller's).
     """
+    if getattr(base, "sampled", None) is not None:
+        return _monte_carlo_sampled(base, n, seed, position_spread or 0.0, heading_spread or 0.0)
+    position_spread = 10.0 if position_spread is None else position_spread
+    heading_spread = 1.0 if heading_spread is None else heading_spread
     seeds = derive_seeds(seed, n)
     ctrl = base.controller
     if k2 is not None and k2 != ctrl.k2:
@@ -301,3 +338,52 @@ def monte_carlo(
         )
     return out
 
+
+#: The scenario keys of the sampled loop's random blocks, reseeded per run by
+#: :func:`monte_carlo`.
+SAMPLED_SEED_KEYS = ("gnss.seed", "compass.seed", "gyro.seed", "current.seed", "wind.seed",
+                     "waves.seed", "disturbance.seed")
+
+
+def _reseed(block, seed: int):
+    if block is None or not hasattr(block, "seed"):
+        return block, False
+    return dataclasses.replace(block, seed=int(seed)), True
+
+
+def _monte_carlo_sampled(
+    base: Problem, n: int, seed: int, position_spread: float, heading_spread: float
+) -> list[Problem]:
+    keyed = derive_key_seeds(seed, n, SAMPLED_SEED_KEYS)
+    spread = np.array([position_spread, position_spread, heading_spread], dtype=float)
+    s = base.sampled
+    sens, env = s.sensors, s.environment
+    out = []
+    for i in range(n):
+        seeds = {k: int(v[i]) for k, v in keyed.items()}
+        used: dict[str, int] = {}
+
+        def re(block, key, seeds=seeds, used=used):
+            new, changed = _reseed(block, seeds[key])
+            if changed:
+                used[key] = seeds[key]
+            return new
+
+        new_sens = dataclasses.replace(
+            sens, gnss=re(sens.gnss, "gnss.seed"), compass=re(sens.compass, "compass.seed"),
+            gyro=re(sens.gyro, "gyro.seed"))
+        new_env = dataclasses.replace(
+            env, current=re(env.current, "current.seed"), wind=re(env.wind, "wind.seed"),
+            waves=re(env.waves, "waves.seed"),
+            random_force=re(env.random_force, "disturbance.seed"))
+        rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(i, 1))))
+        eta0 = np.asarray(base.eta0, dtype=float) + rng.uniform(-1.0, 1.0, 3) * spread
+        changes: dict = dict(sampled=dataclasses.replace(s, sensors=new_sens, environment=new_env),
+                             eta0=eta0)
+        if new_env.random_force is not None:
+            changes["disturbance"] = new_env.random_force
+        config = getattr(base, "config", None)
+        if isinstance(config, dict):
+            changes["config"] = {**config, **used, "initial.eta": eta0.tolist()}
+        out.append(dataclasses.replace(base, **changes))
+    return out
