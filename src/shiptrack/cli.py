@@ -45,6 +45,9 @@ def _build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="benchmark the compiled path against scipy and C/CVODE")
     bench.add_argument("--quick", action="store_true", help="a short run (for tests)")
     bench.add_argument("--out", default=None, help="JSON file to write")
+    bench.add_argument("--only", choices=("realistic",), default=None,
+                       help="run one section: realistic = the sampled-data loop, readable "
+                       "against compiled, and its batches (about 3 min)")
     rob = sub.add_parser("robustness",
                          help="measure the k2 trade-off (noise, disturbance, saturation, model "
                          "error) and write docs/robustness.md's tables")
@@ -156,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "bench":
             from shiptrack.studies.bench import run_bench
 
-            run_bench(quick=args.quick, out=args.out)
+            run_bench(quick=args.quick, out=args.out, only=args.only)
             return EXIT_OK
         if args.command == "robustness":
             from shiptrack.studies.robustness import main_robustness

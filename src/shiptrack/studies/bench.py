@@ -68,6 +68,12 @@ class BenchConfig:
     e2e_cold: bool = True
     e2e_repeats: int = 3
     e2e_cold_repeats: int = 3
+    realistic_repeats: int = 5
+    realistic_readable: bool = True
+    realistic_batch_runs: int = 1000
+    realistic_scaling_runs: int = 48
+    realistic_scaling_passes: int = 5
+    realistic_t_final: float | None = None
 
     @classmethod
     def quick(cls) -> BenchConfig:
@@ -75,7 +81,14 @@ class BenchConfig:
             t_final=5.0, repeats=3, scipy_repeats=1, scipy_budget_s=10.0, batch_runs=8,
             batch_repeats=1, batch_blocks=2, batch_t_final=1.0, c_batch_runs=8,
             latency_calls=20_000, end_to_end=True, e2e_cold=False, e2e_repeats=1,
+            realistic_repeats=1, realistic_batch_runs=4, realistic_scaling_runs=4,
+            realistic_scaling_passes=1, realistic_t_final=5.0,
         )
+
+    @classmethod
+    def realistic_only(cls) -> BenchConfig:
+        """The realistic (sampled-loop) section alone, at full size."""
+        return cls(end_to_end=False)
 
 
 # ---------------------------------------------------------------------------
@@ -572,6 +585,111 @@ def _end_to_end(cfg: BenchConfig, workdir: Path) -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------------------
+# realistic: the sampled-data loop, readable against compiled, and its batches
+# ---------------------------------------------------------------------------
+
+REALISTIC = ("realistic-monohull", "realistic-cybership2")
+
+
+def _realistic_problem(name: str, cfg: BenchConfig, engine: str, t_final: float | None = None):
+    from shiptrack.io.scenario import load_scenario
+
+    sets = [f'simulation.engine="{engine}"']
+    horizon = t_final if t_final is not None else cfg.realistic_t_final
+    if horizon is not None:
+        sets.append(f"simulation.t_final={horizon}")
+    return load_scenario(name, sets)
+
+
+def _realistic_single(cfg: BenchConfig, log) -> list[dict[str, Any]]:
+    """Each built-in realistic scenario, warm, in this process: compiled against readable.
+
+    Both at their own horizon (monohull 200 s, CyberShip II 120 s) and, for
+    CyberShip II, stretched to 200 s, the horizon of the target.
+    """
+    from shiptrack.sim.engine import simulate
+
+    rows = []
+    cases = [(name, None) for name in REALISTIC]
+    if cfg.realistic_t_final is None:
+        cases.append(("realistic-cybership2", 200.0))
+    for name, horizon in cases:
+        fast_pb = _realistic_problem(name, cfg, "fast", horizon)
+        simulate(fast_pb)  # warm: load the kernels
+        times = []
+        for _ in range(cfg.realistic_repeats):
+            r = simulate(fast_pb)
+            times.append(r.wall_time)
+        row: dict[str, Any] = {
+            "scenario": name, "t_final_s": float(r.t[-1]),
+            "compiled": {**_summary(times), "nfev": int(r.stats["nfev"]),
+                         "steps": int(r.stats["n_steps"]),
+                         "us_per_rhs": 1e6 * min(times) / max(int(r.stats["nfev"]), 1)},
+        }
+        if cfg.realistic_readable and (horizon is None):
+            ref = simulate(_realistic_problem(name, cfg, "reference", horizon))
+            row["readable"] = {"min_s": ref.wall_time, "nfev": int(ref.stats["nfev"]),
+                               "us_per_rhs": 1e6 * ref.wall_time / max(ref.stats["nfev"], 1)}
+            row["speedup"] = ref.wall_time / min(times)
+            row["max_position_gap_m"] = float(np.abs(r.eta[:, :2] - ref.eta[:, :2]).max())
+            m = r.t <= 60.0
+            row["max_position_gap_60s_m"] = float(np.abs(r.eta[m, :2] - ref.eta[m, :2]).max())
+        rows.append(row)
+        extra = (f", readable {row['readable']['min_s']:.2f} s, {row['speedup']:.0f}x, "
+                 f"gap {row['max_position_gap_m']:.1e} m" if "readable" in row else "")
+        log(f"  {name} ({row['t_final_s']:g} s): compiled {1e3 * row['compiled']['min_s']:.1f} ms "
+            f"({row['compiled']['nfev']} RHS, {row['compiled']['us_per_rhs']:.2f} us each)"
+            + extra)
+    return rows
+
+
+def _realistic_batch(cfg: BenchConfig, log) -> dict[str, Any]:
+    """``monte_carlo`` runs of realistic-monohull: throughput, and 1 against all cores."""
+    import numba
+
+    from shiptrack.sim.compiled.batch import monte_carlo, simulate_batch
+
+    base = _realistic_problem("realistic-monohull", cfg, "fast")
+    runs = monte_carlo(base, cfg.realistic_batch_runs, seed=2026)
+    simulate_batch(runs[:2])  # warm the batch driver
+    cores = numba.config.NUMBA_NUM_THREADS
+    res = simulate_batch(runs, t_stat=60.0 if base.options.t_final > 60 else 0.0)
+    out: dict[str, Any] = {
+        "runs": len(runs), "seed": 2026, "t_final_s": base.options.t_final, "cores": cores,
+        "wall_s": res.wall_time, "runs_per_s": len(runs) / res.wall_time,
+        "ok": int(res.success.sum()),
+        "rms_x_after_60s_m": {"median": float(np.nanmedian(res.rms_error[:, 0])),
+                              "p05": float(np.nanpercentile(res.rms_error[:, 0], 5)),
+                              "p95": float(np.nanpercentile(res.rms_error[:, 0], 95))},
+    }
+    log(f"  batch: {len(runs)} monte_carlo runs of {base.options.t_final:g} s in "
+        f"{res.wall_time:.1f} s on {cores} cores ({out['runs_per_s']:.1f} runs/s, "
+        f"{out['ok']} ok)")
+    sub = runs[:cfg.realistic_scaling_runs]
+    one, all_ = [], []
+    for _ in range(cfg.realistic_scaling_passes):  # interleaved, so drift hits both
+        one.append(simulate_batch(sub, threads=1).wall_time)
+        all_.append(simulate_batch(sub, threads=cores).wall_time)
+    ratios = [a / b for a, b in zip(one, all_, strict=True)]
+    out["scaling"] = {"runs": len(sub), "passes": len(ratios), "one_core_s": one,
+                      "all_cores_s": all_, "speedups": ratios,
+                      "median_speedup": float(np.median(ratios))}
+    log(f"  batch scaling, {len(sub)} runs, {len(ratios)} interleaved passes: 1 -> {cores} "
+        f"cores median {out['scaling']['median_speedup']:.2f}x")
+    return out
+
+
+def run_realistic(cfg: BenchConfig, log) -> dict[str, Any]:
+    """The realistic section: single runs and batches of the sampled-data loop."""
+    from shiptrack.sim.compiled import sampled
+
+    load = sampled.warm_up()
+    log(f"realistic (sampled loop): compiled kernels ready in {load:.2f} s")
+    return {"kernel_load_s": load, "single": _realistic_single(cfg, log),
+            "batch": _realistic_batch(cfg, log)}
+
+
+# ---------------------------------------------------------------------------
 # report
 # ---------------------------------------------------------------------------
 
@@ -596,7 +714,7 @@ def _single_line(row: dict) -> str:
 
 def _targets(res: dict) -> dict[str, Any]:
     t: dict[str, Any] = {}
-    for row in res["single"]:
+    for row in res.get("single", []):
         key = f"k2={row['k2']:g},rtol={row['rtol']:g}"
         if row["rtol"] == 1e-8:
             if row["speedup_vs_c"] is not None:
@@ -605,15 +723,33 @@ def _targets(res: dict) -> dict[str, Any]:
                 t[f"single {key}: >= 25x faster than scipy"] = row["speedup_vs_scipy"] >= 25.0
         elif row["speedup_vs_c"] is not None:
             t[f"tight {key}: no slower than C/CVODE"] = row["speedup_vs_c"] >= 1.0
-    b = res["batch"]
-    if b["cores"] >= 2:
+    b = res.get("batch")
+    if b and b["cores"] >= 2:
         t["batch: >= 1.7x from 1 to 2 cores"] = b["speedup_all_cores"] >= 1.7
-    if "per_core_fast_over_c" in b:
+    if b and "per_core_fast_over_c" in b:
         t["batch: per-core throughput >= 2x C/CVODE"] = b["per_core_fast_over_c"] >= 2.0
-    lat = res["latency"]
-    t["controller step from Python <= 1 us"] = lat["controller_from_python_ns"] <= 1000.0
-    if "controller_compiled_over_c" in lat:
+    lat = res.get("latency")
+    if lat:
+        t["controller step from Python <= 1 us"] = lat["controller_from_python_ns"] <= 1000.0
+    if lat and "controller_compiled_over_c" in lat:
         t["controller step compiled <= 2x C"] = lat["controller_compiled_over_c"] <= 2.0
+    real = res.get("realistic")
+    if real:
+        for row in real["single"]:
+            if row["t_final_s"] >= 199.0:
+                t[f"realistic {row['scenario']} (200 s) compiled warm < 0.2 s"] = (
+                    row["compiled"]["min_s"] < 0.2)
+            if "speedup" in row:
+                t[f"realistic {row['scenario']}: compiled >= 100x the readable loop"] = (
+                    row["speedup"] >= 100.0)
+                t[f"realistic {row['scenario']}: positions within 1e-5 m over 60 s"] = (
+                    row["max_position_gap_60s_m"] <= 1e-5)
+        b = real["batch"]
+        if b["runs"] >= 1000:
+            t["realistic batch: 1000 monohull runs < 3 min"] = b["wall_s"] < 180.0
+        if b["cores"] >= 2 and b["scaling"]["passes"] >= 5:
+            t["realistic batch: median 1 -> 2 core speed-up >= 1.6x"] = (
+                b["scaling"]["median_speedup"] >= 1.6)
     e2e = res.get("end_to_end")
     if e2e:
         cli = e2e["cli"]
@@ -648,7 +784,7 @@ def format_table(res: dict) -> str:
 
 
 def run_bench(quick: bool = False, out: str | None = None, *,
-              log: Callable[[str], None] = print) -> dict[str, Any]:
+              log: Callable[[str], None] = print, only: str | None = None) -> dict[str, Any]:
     """Run the benchmark, print a table, write JSON to ``out``; return the result dict.
 
     Parameters
@@ -659,6 +795,8 @@ def run_bench(quick: bool = False, out: str | None = None, *,
         Path of the JSON file to write.
     log : callable
         Where progress and the table go (default ``print``).
+    only : {None, "realistic"}
+        ``"realistic"``: the sampled-loop section alone (about 2-4 min).
 
     Returns
     -------
@@ -670,7 +808,10 @@ def run_bench(quick: bool = False, out: str | None = None, *,
     import numba
     import scipy
 
-    cfg = BenchConfig.quick() if quick else BenchConfig()
+    if only not in (None, "realistic"):
+        raise ValueError(f'only must be None or "realistic", got {only!r}')
+    cfg = (BenchConfig.quick() if quick else BenchConfig.realistic_only() if only
+           else BenchConfig())
     res: dict[str, Any] = {
         "machine": {
             "platform": platform.platform(), "processor": platform.processor(),
@@ -680,6 +821,8 @@ def run_bench(quick: bool = False, out: str | None = None, *,
         "quick": quick,
         "config": cfg.__dict__.copy(),
     }
+    if only == "realistic":
+        return _finish(res, cfg, log, out, realistic_only=True)
     from shiptrack.sim.compiled.api import warm_up
 
     res["jit_load_s"] = warm_up()
@@ -701,8 +844,14 @@ def run_bench(quick: bool = False, out: str | None = None, *,
             log(f"end to end: floor {e['import_floor_s']:.2f} s; " + "; ".join(
                 f"{k} cold {_s(e[k]['cold_s'])} warm {_s(e[k]['warm_s'])}"
                 for k in ("cli", "cli_fast", "cli_reference")))
+    return _finish(res, cfg, log, out)
+
+
+def _finish(res: dict[str, Any], cfg: BenchConfig, log, out: str | None, *,
+            realistic_only: bool = False) -> dict[str, Any]:
+    res["realistic"] = run_realistic(cfg, log)
     res["targets"] = _targets(res)
-    res["table"] = format_table(res)
+    res["table"] = "" if realistic_only else format_table(res)
     log("")
     log(res["table"])
     log("")
