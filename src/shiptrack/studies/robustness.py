@@ -2,22 +2,22 @@
 
 ``shiptrack robustness [--quick] [--out FILE.md]`` runs seeded sweeps of the
 sampled-data loop (built from the built-in scenarios with ``--set``-style
-overrides, so every row can be rerun by hand) in parallel over the local cores
-and writes the tables of ``docs/robustness.md``.
+overrides, so every row can be rerun by hand) as one compiled batch, in
+parallel over the local cores, and writes the tables of ``docs/robustness.md``.
+Every case pins ``simulation.engine = "fast"``, so a row rerun by hand runs the
+same engine.
 """
 
 from __future__ import annotations
 
 import math
-import os
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-__all__ = ["Case", "run_case", "sweep", "render", "main_robustness"]
+__all__ = ["Case", "problem", "run_case", "figures", "sweep", "render", "main_robustness"]
 
 COMPASS_HALF_DEG = math.radians(0.5)
 
@@ -32,12 +32,22 @@ class Case:
     rms_from: float
 
 
-def run_case(case: Case) -> dict[str, Any]:
-    """Simulate one case; return its figures (plain data, for a process pool)."""
+def problem(case: Case):
+    """The scenario of ``case``: its built-in with its overrides."""
     from shiptrack.io.scenario import load_scenario
+
+    return load_scenario(case.scenario, dict(case.overrides))
+
+
+def run_case(case: Case) -> dict[str, Any]:
+    """Simulate one case alone; return its figures (as :func:`sweep` gives them)."""
     from shiptrack.sim.engine import simulate
 
-    result = simulate(load_scenario(case.scenario, dict(case.overrides)))
+    return figures(case, simulate(problem(case)))
+
+
+def figures(case: Case, result) -> dict[str, Any]:
+    """The table figures of one run of ``case`` (plain data)."""
     late = result.t >= case.rms_from
     rms = np.sqrt(np.mean(result.e[late] ** 2, axis=0)) if late.any() else np.full(3, np.nan)
     ticks = result.stats.get("n_ticks", 1)
@@ -55,7 +65,8 @@ def _cases(quick: bool) -> list[Case]:
     gains = (-1.5, -10.0) if quick else (-1.5, -3.0, -10.0, -100.0, -1e4, -3e6)
     t_final, rms_from = (4.0, 2.0) if quick else (60.0, 20.0)
     base = (("simulation.loop", "sampled"), ("controller.rate", 10.0),
-            ("simulation.t_final", t_final), ("simulation.output_dt", 0.1))
+            ("simulation.t_final", t_final), ("simulation.output_dt", 0.1),
+            ("simulation.engine", "fast"))
     cases = []
     for sigma in ((0.0, 0.5) if quick else (0.0, 0.05, 0.5)):
         for k2 in gains:
@@ -84,25 +95,30 @@ def _cases(quick: bool) -> list[Case]:
     }
     for label, extra in variants.items():
         for k2 in gains:
-            over = (calm if "sea state" not in label else ()) + extra + (("controller.k2", k2),)
+            over = ((("simulation.engine", "fast"),) + (calm if "sea state" not in label else ())
+                    + extra + (("controller.k2", k2),))
             cases.append(Case(f"monohull: {label}", "realistic-monohull", over, 2 * rms_from))
     return cases
 
 
 def sweep(quick: bool = False, workers: int | None = None) -> list[tuple[Case, dict]]:
-    """Run every case, in parallel over ``workers`` processes (default: all cores)."""
+    """Run every case as one compiled batch over ``workers`` threads (default: all cores).
+
+    Each row equals :func:`run_case` of its case bit for bit
+    (:func:`shiptrack.sim.compiled.batch.simulate_batch`).
+    """
+    from shiptrack.sim.compiled.batch import simulate_batch
+
     cases = _cases(quick)
-    workers = workers or os.cpu_count() or 1
-    if workers == 1:
-        return [(c, run_case(c)) for c in cases]
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        return list(zip(cases, pool.map(run_case, cases), strict=True))
+    batch = simulate_batch([problem(c) for c in cases], store="grid", threads=workers)
+    return [(c, figures(c, r)) for c, r in zip(cases, batch.runs, strict=True)]
 
 
 INTRO = """# Robustness: what k2 works on a real ship
 
-This page is generated: `shiptrack robustness --out docs/robustness.md` (a few minutes
-on two cores; every run is seeded, so it is reproducible).  See
+This page is generated: `shiptrack robustness --out docs/robustness.md` (a few seconds
+on two cores once the compiled loop is in numba's cache; every run is seeded, so it is
+reproducible).  See
 [realism.md](realism.md) for the sensor, actuator and sea models and
 [scenarios.md](scenarios.md) for the keys.
 
@@ -111,7 +127,11 @@ sampled, possibly noisy GNSS position and compass heading).  Tracking RMS errors
 of the true pose.  "ticks clipped" is the share of controller ticks at which the filter
 variable `theta = Atan f` had to be held off its singularity `|theta_i| = pi/2`
 (`controller.singular_policy = "clip"`); with `"stop"` each of those runs would end as
-`filter_singular` at the first such tick.
+`filter_singular` at the first such tick.  Rows where nearly every tick clips are
+chaotic: there the readable and the compiled engine, which agree to 1e-8 m on the
+built-in scenarios, gave RMS values up to 29 % apart (0.5 m noise, k2 = -1e4, 98 % of
+ticks clipped; 2 % or less on every other noise row), so read those rows as "unusable",
+not as precise figures.
 
 ## Which k2 works on a realistic ship, and why
 
@@ -127,11 +147,11 @@ noise-free measurements and unlimited thrust.**
    `(-pi/2, pi/2)`. Once `|k2| sigma` approaches 1 rad the filter spends most ticks at
    its singularity (the "ticks clipped" column). With 0.5 m GNSS noise: 8.5 % of ticks at
    k2 = -1.5, 56 % at -3 and over 90 % from -10 on, and the RMS error grows from
-   0.54 m to 2.6-3.7 m. With 5 cm noise the best gains are -1.5 to -10 (5.6-8.5 cm RMS
+   0.54 m to 2.6-3.8 m. With 5 cm noise the best gains are -1.5 to -10 (5.6-8.5 cm RMS
    in x), and from -100 on a fifth of the ticks clip and the error triples. A rule of
    thumb from these tables: keep `|k2| sigma_GNSS` below about 0.5 rad.
 3. **Disturbances want the opposite.** Under the paper's random force (2e6 N held
-   0.1 s, ideal sensors) the x RMS error falls from 1.83 m at k2 = -1.5 to 0.58 m at -10
+   0.1 s, ideal sensors) the x RMS error falls from 1.84 m at k2 = -1.5 to 0.58 m at -10
    and 0.24 m at -3e6: rejection needs `|k2|` of the order of the masses, exactly where
    noise makes the filter unusable. There is no gain that does both on this ship; a
    wave filter or observer in front of the controller (the baselines issue) is the fix.
