@@ -54,7 +54,7 @@ def _build_parser() -> argparse.ArgumentParser:
     rob.add_argument("--quick", action="store_true", help="a small sweep (for tests)")
     rob.add_argument("--out", default=None, help="markdown file to write")
     rob.add_argument("--workers", type=int, default=None,
-                     help="processes (default: all cores)")
+                     help="threads of the compiled batch (default: all cores)")
     return parser
 
 

@@ -160,12 +160,15 @@ KEYS: dict[str, Key] = {
            'theta = Atan f), or "auto" (xi for output feedback with |k2| <= 100).',
            choices=("auto", "theta", "xi")),
         _k("simulation.engine", "str", "auto", "",
-           '"reference": the readable scipy simulator; "fast": the compiled Radau IIA path '
-           '(numba; compiling takes about 12 s once, docs/performance.md); "auto": fast when '
-           "it is compiled and covers the scenario, else reference (shiptrack run then "
-           "compiles in the background for the next run). The method and the xi filter "
-           "form are reference options: auto runs the reference for method other than BDF "
-           'or filter_form = "xi"; "fast" rejects them. The summary records which ran.',
+           '"reference": the readable engine (scipy; for the sampled loop, any blocks); "fast": '
+           "the compiled engine (numba: Radau IIA for the continuous loop, an explicit "
+           "Runge-Kutta pair for the sampled loop; compiling takes 12-40 s once, "
+           'docs/performance.md); "auto": fast when it is compiled and covers the scenario, '
+           "else reference (shiptrack run then compiles in the background for the next run). "
+           "Continuous loop: the method and the xi filter form are reference options (auto "
+           'runs the reference for a method other than BDF or filter_form = "xi"; "fast" '
+           "rejects them). Sampled loop: fast takes method DOP853 (default), RK45 or RK23. "
+           "The summary records which engine ran.",
            choices=("reference", "fast", "auto")),
         _k("simulation.divergence_bound", "float", 1e4, "m",
            "End the run as diverged past this position error.", low=0.0, strict=True),
