@@ -5,7 +5,7 @@ arrays: the right-hand side :func:`rhs`, its analytic Jacobian and time
 derivative :func:`jacobian`, the controller step :func:`controller_step`, the
 integrator :func:`integrate` and the parallel batch driver
 :func:`integrate_many`.  The integrator calls the kernels without touching the
-Python interpreter.  The kernels  They compute the mathematics of
+Python interpreter.  They compute the mathematics of
 :mod:`shiptrack.sim.continuous` in its ``"theta"`` filter form, ``y = [eta, nu,
 theta]`` with ``theta = Atan f``: the plant (1), the corrected control law
 (16) and the filter (12) written for ``theta``,
@@ -84,8 +84,18 @@ on the dense output.  Before an event ends the run, the step is redone with
 ~1/|k2|) ``theta`` can come within 1e-2 of pi/2, and one large step through
 it can overshoot the threshold although the solution does not reach it.
 
-The integrator is one flat function (plus the small LU routines), for the
-same compile-time and call-overhead reasons as the kernels.
+:func:`integrate` reads as the algorithm's outline: each step above is a
+helper (``_newton_start``, ``_factor_iteration_matrices``,
+``_newton_iteration``, ``_error_estimate``, ``_predictive_factor``,
+``_first_event``, ``_sample_grid``, ...) declared ``inline="always"``, so
+numba splices it into :func:`integrate` before typing and the integrator
+still compiles to one function with no call per step (besides :func:`rhs`,
+:func:`jacobian` and the small LU routines).  The split changed no
+floating-point operation and no order of operations: results are
+bit-identical to the flat integrator's.  It is not free: every array
+argument of an inlined call costs an atomic reference-count pair per call,
+which numba does not prune across the helpers' loops; the helpers called
+per sample or per stage therefore take scalars.
 """
 
 from __future__ import annotations
@@ -623,6 +633,605 @@ def _track(t, y, p, err_max) -> None:
             err_max[i] = abs(e)
 
 
+# ---- the steps of integrate ------------------------------------------------
+# Each helper below is numba ``inline="always"``: numba splices its IR into the
+# caller before type inference, so :func:`integrate` still compiles to one
+# function with no call per step.  Every helper keeps the operations and their
+# order exactly as they were in the flat integrator (results are bit-identical).
+# Each array argument of an inlined call still costs an atomic incref/decref
+# pair per call that numba's reference-count pruning does not remove here, so
+# helpers called per grid sample or per stage take scalars
+# (:func:`_dense_output`), and :func:`integrate` calls the event and sampling
+# helpers only on steps that have an event or a grid time.
+
+
+@njit(cache=True, inline="always")
+def _initial_step(t, y, f, p, tau_w, rtol, atol, ytmp, ftmp, stats):
+    """Starting step size (Hairer, Norsett and Wanner, *Solving ODEs I*, sec. II.4).
+
+    From the weighted norms ``d0 = ||y||``, ``d1 = ||f(t, y)||`` and
+    ``d2 = ||f(t + h0, y + h0 f) - f|| / h0`` (one extra evaluation of
+    :func:`rhs`): ``h0 = 0.01 d0 / d1``, ``h1 = (0.01 / max(d1, d2))^(1/6)``
+    (the order 5 of the method), and the step ``min(100 h0, h1)``.
+
+    Parameters
+    ----------
+    t : float
+        Initial time.
+    y, f : ndarray (9,)
+        Initial state and its derivative.
+    p, tau_w : ndarray
+        Parameters and the segment's disturbance, passed to :func:`rhs`.
+    rtol, atol : float
+        The integrator's (mapped) tolerances.
+    ytmp, ftmp : ndarray (9,)
+        Scratch.
+    stats : ndarray of int64
+        Counters; ``nfev`` is incremented.
+
+    Returns
+    -------
+    float
+        The first step size.
+    """
+    n = N_STATE
+    d0 = 0.0
+    d1 = 0.0
+    for i in range(n):
+        sc = atol + abs(y[i]) * rtol
+        d0 += (y[i] / sc) ** 2
+        d1 += (f[i] / sc) ** 2
+    d0 = math.sqrt(d0 / n)
+    d1 = math.sqrt(d1 / n)
+    h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+    for i in range(n):
+        ytmp[i] = y[i] + h0 * f[i]
+    rhs(t + h0, ytmp, p, tau_w, ftmp)
+    stats[S_NFEV] += 1
+    d2 = 0.0
+    for i in range(n):
+        sc = atol + abs(y[i]) * rtol
+        d2 += ((ftmp[i] - f[i]) / sc) ** 2
+    d2 = math.sqrt(d2 / n) / h0
+    if max(d1, d2) <= 1e-15:
+        h1 = max(1e-6, h0 * 1e-3)
+    else:
+        h1 = (0.01 / max(d1, d2)) ** (1.0 / 6.0)
+    return min(100.0 * h0, h1)
+
+
+@njit(cache=True, inline="always")
+def _dense_output(y_old_i, qd0, qd1, qd2, x, x2, x3):
+    """Collocation polynomial of the last step (dense output, Hairer and Wanner II, sec. IV.8).
+
+    One component of ``y_old + Qd [x, x^2, x^3]``: the cubic ``u`` through
+    ``u(0) = y_old`` and ``u(c_i) = y_old + Z_i`` at the nodes ``c_i`` of the
+    step from ``t_old`` with size ``h``, at ``t = t_old + x h``; ``Qd = Z^T P``
+    comes from :func:`_store_step`.  Scalar arguments: it is called per
+    component, sample and stage, where array arguments would cost reference
+    counting.
+
+    Parameters
+    ----------
+    y_old_i : float
+        Component ``i`` of the state at ``t_old``.
+    qd0, qd1, qd2 : float
+        Row ``i`` of ``Qd``.
+    x, x2, x3 : float
+        ``(t - t_old) / h`` and its square and cube; ``x > 1`` extrapolates
+        (the Newton start).
+
+    Returns
+    -------
+    float
+        Component ``i`` of ``u(t_old + x h)``.
+    """
+    return y_old_i + qd0 * x + qd1 * x2 + qd2 * x3
+
+
+@njit(cache=True, inline="always")
+def _newton_start(have_sol, h, h_sol, y, y_old, Qd, Z):
+    """Starting stage increments ``Z_i`` of the simplified Newton iteration.
+
+    The last step's collocation polynomial extrapolated to the new nodes,
+    ``Z_i = u(t + c_i h) - y`` (Hairer and Wanner II, sec. IV.8, "starting
+    values"), or ``Z = 0`` when there is no previous polynomial (first step,
+    after an event retry).
+
+    Parameters
+    ----------
+    have_sol : bool
+        Whether ``y_old``, ``Qd`` and ``h_sol`` describe the last step.
+    h, h_sol : float
+        The new step and the last step.
+    y, y_old : ndarray (9,)
+        States at the start of the new and of the last step.
+    Qd : ndarray (9, 3)
+        The last step's dense-output coefficients (:func:`_dense_output`).
+    Z : ndarray (3, 9)
+        Output: one row per stage.
+    """
+    if have_sol:
+        for st in range(3):
+            x = 1.0 + _C[st] * h / h_sol
+            x2 = x * x
+            x3 = x2 * x
+            for i in range(N_STATE):
+                Z[st, i] = _dense_output(y_old[i], Qd[i, 0], Qd[i, 1], Qd[i, 2], x, x2,
+                                         x3) - y[i]
+    else:
+        Z[:, :] = 0.0
+
+
+@njit(cache=True, inline="always")
+def _factor_iteration_matrices(h, J, LUr, pivr, LUc, pivc):
+    """Form and factorise the real and complex iteration matrices (Hairer and Wanner II, IV.8).
+
+    The transformation ``W = T^{-1} Z`` block-diagonalises the Newton system
+    of the three-stage method into ``(mu_r / h I - J)`` (real) and
+    ``(mu_c / h I - J)`` (complex, ``mu_c = alpha - i beta``), ``mu`` being the
+    eigenvalues of the inverse Radau matrix.  Both are LU-factorised in place
+    by :func:`_lu_factor`.
+
+    Parameters
+    ----------
+    h : float
+        Step size.
+    J : ndarray (9, 9)
+        Jacobian ``dF/dy``.
+    LUr, pivr, LUc, pivc : ndarray
+        Output: real and complex factors and their pivots.
+
+    Returns
+    -------
+    bool
+        False when a matrix is singular (the complex one is then not factorised).
+    """
+    mr = _MU_REAL / h
+    mc = _MU_COMPLEX / h
+    for i in range(N_STATE):
+        for j in range(N_STATE):
+            LUr[i, j] = -J[i, j]
+            LUc[i, j] = -J[i, j]
+        LUr[i, i] += mr
+        LUc[i, i] += mc
+    return _lu_factor(LUr, pivr) and _lu_factor(LUc, pivc)
+
+
+@njit(cache=True, inline="always")
+def _newton_iteration(t, y, h, p, tau_w, LUr, pivr, LUc, pivc, scale, newton_tol, faccon,
+                      Z, W, F, ytmp, wr, wc, stats):
+    """Simplified Newton iteration on the transformed stage system (Hairer and Wanner II, IV.8).
+
+    Solves the collocation equations ``Z_i = h sum_j a_ij F(t + c_j h, y + Z_j)``
+    for the stage increments ``Z`` (3, 9).  In the variables ``W = T^{-1} Z`` each
+    iteration is one real and one complex solve with the factors of
+    :func:`_factor_iteration_matrices`.  The iteration stops as converged when
+    ``faccon ||dW|| <= newton_tol`` (``faccon = rate / (1 - rate)`` with the
+    observed contraction rate), and as failed when the rate reaches 1, when
+    the predicted error after the remaining iterations exceeds ``newton_tol``,
+    after ``_NEWTON_MAXITER`` iterations, or on a non-finite derivative.
+
+    Parameters
+    ----------
+    t : float
+        Start of the step.
+    y : ndarray (9,)
+        State at ``t``.
+    h : float
+        Step size.
+    p, tau_w : ndarray
+        Parameters and the segment's disturbance, passed to :func:`rhs`.
+    LUr, pivr, LUc, pivc : ndarray
+        Factors of the iteration matrices for this ``h``.
+    scale : ndarray (9,)
+        Weights ``atol + |y| rtol`` of the norm of ``dW``.
+    newton_tol : float
+        Convergence tolerance.
+    faccon : float
+        ``rate / (1 - rate)`` carried over from the last iteration.
+    Z : ndarray (3, 9)
+        Starting values in, solution out.
+    W, F, ytmp, wr, wc : ndarray
+        Scratch.
+    stats : ndarray of int64
+        Counters; ``nfev`` is incremented.
+
+    Returns
+    -------
+    converged : bool
+    n_iter : int
+        Iterations done.
+    rate : float
+        Last contraction-rate estimate (0 after one iteration).
+    faccon : float
+        Updated ``faccon``.
+    """
+    n = N_STATE
+    mr = _MU_REAL / h
+    mc = _MU_COMPLEX / h
+    for st in range(3):
+        for i in range(n):
+            W[st, i] = (_TI[st, 0] * Z[0, i] + _TI[st, 1] * Z[1, i]
+                        + _TI[st, 2] * Z[2, i])
+    dw_old = 0.0
+    rate = 0.0
+    n_iter = 0
+    converged = False
+    for k in range(_NEWTON_MAXITER):
+        n_iter = k + 1
+        finite = True
+        for st in range(3):
+            for i in range(n):
+                ytmp[i] = y[i] + Z[st, i]
+            rhs(t + _C[st] * h, ytmp, p, tau_w, F[st])
+            for i in range(n):
+                if not math.isfinite(F[st, i]):
+                    finite = False
+        stats[S_NFEV] += 3
+        if not finite:
+            break
+        for i in range(n):
+            f0 = F[0, i]
+            f1 = F[1, i]
+            f2 = F[2, i]
+            wr[i] = _TI[0, 0] * f0 + _TI[0, 1] * f1 + _TI[0, 2] * f2 - mr * W[0, i]
+            wc[i] = ((_TI[1, 0] * f0 + _TI[1, 1] * f1 + _TI[1, 2] * f2)
+                     + 1j * (_TI[2, 0] * f0 + _TI[2, 1] * f1 + _TI[2, 2] * f2)
+                     - mc * (W[1, i] + 1j * W[2, i]))
+        _lu_solve(LUr, pivr, wr)
+        _lu_solve(LUc, pivc, wc)
+        acc = 0.0
+        for i in range(n):
+            q0 = wr[i] / scale[i]
+            q1 = wc[i].real / scale[i]
+            q2 = wc[i].imag / scale[i]
+            acc += q0 * q0 + q1 * q1 + q2 * q2
+        dw = math.sqrt(acc / (3 * n))
+        if k > 0:
+            rate = dw / dw_old
+            if rate >= 1.0:
+                break
+            faccon = rate / (1.0 - rate)
+            if rate ** (_NEWTON_MAXITER - 1 - k) / (1.0 - rate) * dw > newton_tol:
+                break
+        for i in range(n):
+            W[0, i] += wr[i]
+            W[1, i] += wc[i].real
+            W[2, i] += wc[i].imag
+        for st in range(3):
+            for i in range(n):
+                Z[st, i] = (_T[st, 0] * W[0, i] + _T[st, 1] * W[1, i]
+                            + _T[st, 2] * W[2, i])
+        if dw == 0.0 or faccon * dw <= newton_tol:
+            converged = True
+            break
+        dw_old = dw
+    return converged, n_iter, rate, faccon
+
+
+@njit(cache=True, inline="always")
+def _rms_norm(v, scale):
+    """Weighted root-mean-square norm ``sqrt(mean((v / scale)^2))`` of a state-sized vector."""
+    acc = 0.0
+    for i in range(N_STATE):
+        q = v[i] / scale[i]
+        acc += q * q
+    return math.sqrt(acc / N_STATE)
+
+
+@njit(cache=True, inline="always")
+def _error_estimate(y, y_new, Z, f, h, LUr, pivr, rtol, atol, err_v, ze, scale):
+    """Embedded error estimate of RADAU5 (Hairer and Wanner II, sec. IV.8).
+
+    ``err = (mu_r / h I - J)^{-1} (f(t, y) + sum_i e_i Z_i / h)`` with RADAU5's
+    weights ``e`` (:data:`_E`): the difference to an embedded third-order
+    solution, filtered through the real iteration matrix so that it stays
+    bounded on stiff components.  Returns its norm with the weights
+    ``atol + max(|y|, |y_new|) rtol``; below 1 the step is accepted.
+
+    Parameters
+    ----------
+    y, y_new : ndarray (9,)
+        States at the start and at the end of the step.
+    Z : ndarray (3, 9)
+        Converged stage increments.
+    f : ndarray (9,)
+        ``F(t, y)``.
+    h : float
+        Step size.
+    LUr, pivr : ndarray
+        Factors of the real iteration matrix.
+    rtol, atol : float
+        The integrator's (mapped) tolerances.
+    err_v : ndarray (9,)
+        Output: the error vector.
+    ze : ndarray (9,)
+        Output: ``sum_i e_i Z_i / h`` (for :func:`_refined_error_estimate`).
+    scale : ndarray (9,)
+        Output: the norm's weights.
+
+    Returns
+    -------
+    float
+        Weighted RMS norm of the error vector.
+    """
+    for i in range(N_STATE):
+        zi = (_E[0] * Z[0, i] + _E[1] * Z[1, i] + _E[2] * Z[2, i]) / h
+        ze[i] = zi
+        err_v[i] = f[i] + zi
+        scale[i] = atol + max(abs(y[i]), abs(y_new[i])) * rtol
+    _lu_solve(LUr, pivr, err_v)
+    return _rms_norm(err_v, scale)
+
+
+@njit(cache=True, inline="always")
+def _refined_error_estimate(t, y, p, tau_w, LUr, pivr, err_v, ze, scale, ytmp, stats):
+    """Error estimate redone with ``f(t, y + err)`` (Hairer and Wanner II, sec. IV.8).
+
+    RADAU5's remedy for an estimate that overestimates on stiff problems: after
+    a rejected step, an estimate above 1 is recomputed as
+    ``(mu_r / h I - J)^{-1} (f(t, y + err) + sum_i e_i Z_i / h)``.
+
+    Parameters
+    ----------
+    t : float
+        Start of the step.
+    y : ndarray (9,)
+        State at ``t``.
+    p, tau_w : ndarray
+        Parameters and the segment's disturbance, passed to :func:`rhs`.
+    LUr, pivr : ndarray
+        Factors of the real iteration matrix.
+    err_v : ndarray (9,)
+        The first estimate in, the refined one out.
+    ze, scale : ndarray (9,)
+        From :func:`_error_estimate`.
+    ytmp : ndarray (9,)
+        Scratch.
+    stats : ndarray of int64
+        Counters; ``nfev`` is incremented.
+
+    Returns
+    -------
+    float
+        Weighted RMS norm of the refined error vector.
+    """
+    for i in range(N_STATE):
+        ytmp[i] = y[i] + err_v[i]
+    rhs(t, ytmp, p, tau_w, err_v)
+    stats[S_NFEV] += 1
+    for i in range(N_STATE):
+        err_v[i] += ze[i]
+    _lu_solve(LUr, pivr, err_v)
+    return _rms_norm(err_v, scale)
+
+
+@njit(cache=True, inline="always")
+def _predictive_factor(err, err_old, h, h_old, safety):
+    """Gustafsson's predictive step-size factor (Hairer and Wanner II, sec. IV.8).
+
+    ``safety err^(-1/4) min(1, (h / h_old) (err_old / err)^(1/4))``, capped at
+    :data:`_MAX_FACTOR`; without a previous accepted step (``h_old <= 0``) the
+    classical ``safety err^(-1/4)``; :data:`_MAX_FACTOR` for ``err = 0``.
+
+    Parameters
+    ----------
+    err, err_old : float
+        Error norms of this step and of the last accepted one.
+    h, h_old : float
+        This step and the last accepted one (``h_old <= 0``: none).
+    safety : float
+        Safety factor (RADAU5: smaller after more Newton iterations).
+
+    Returns
+    -------
+    float
+        Factor for the next step size, at most :data:`_MAX_FACTOR`.
+    """
+    if err == 0.0:
+        return _MAX_FACTOR
+    factor = err ** -0.25
+    if h_old > 0.0:
+        factor *= min(1.0, h / h_old * (err_old / err) ** 0.25)
+    return min(_MAX_FACTOR, safety * factor)
+
+
+@njit(cache=True, inline="always")
+def _rejected_step_size(err, err_old, h, h_old, safety):
+    """Step size to retry a rejected step with (``err > 1`` or not finite).
+
+    ``h`` times :func:`_predictive_factor`, but by no less than
+    :data:`_MIN_FACTOR`; ``_MIN_FACTOR h`` when the error is not finite.
+    """
+    if math.isfinite(err):
+        return h * max(_MIN_FACTOR, _predictive_factor(err, err_old, h, h_old, safety))
+    return h * _MIN_FACTOR
+
+
+@njit(cache=True, inline="always")
+def _accepted_step_factor(err, err_old, h, h_old, safety, rejected, recompute_jac):
+    """Factor of the step size after an accepted step (Hairer and Wanner II, sec. IV.8).
+
+    :func:`_predictive_factor`, at most 1 right after a rejection, and exactly 1
+    for a factor in ``[1, 1.2)`` unless the Jacobian is recomputed, so that the
+    LU factors stay valid (RADAU5's rule).
+    """
+    factor = _predictive_factor(err, err_old, h, h_old, safety)
+    if rejected:
+        factor = min(1.0, factor)
+    if not recompute_jac and 1.0 <= factor < 1.2:
+        factor = 1.0
+    return factor
+
+
+@njit(cache=True, inline="always")
+def _clip_to_breakpoint(t, h_abs, t_end_seg):
+    """The step from ``t`` with size ``h_abs``, clipped to end on the segment's breakpoint.
+
+    Returns
+    -------
+    t_new : float
+        End of the step: ``t + h_abs``, or exactly ``t_end_seg`` if that is not later.
+    h : float
+        ``t_new - t``.
+    clipped : bool
+        Whether the step lands on the breakpoint.
+    """
+    t_new = t + h_abs
+    clipped = t_new >= t_end_seg
+    if clipped:
+        t_new = t_end_seg
+    return t_new, t_new - t, clipped
+
+
+@njit(cache=True, inline="always")
+def _store_step(y, y_new, y_old, Z, Qd):
+    """Accept a step: ``y_old = y``, ``y = y_new``, and the dense-output coefficients.
+
+    ``Qd = Z^T P`` (:data:`_P`), the coefficients of the step's collocation
+    polynomial in :func:`_dense_output`.
+    """
+    for i in range(N_STATE):
+        y_old[i] = y[i]
+        for cc in range(3):
+            Qd[i, cc] = _P[0, cc] * Z[0, i] + _P[1, cc] * Z[1, i] + _P[2, cc] * Z[2, i]
+        y[i] = y_new[i]
+
+
+@njit(cache=True, inline="always")
+def _bisect_event(t_old, h, y_old, Qd, p, bound, ev, ytmp):
+    """Locate the zero of event function ``ev`` in the last step by bisection on the dense output.
+
+    The event is positive at ``t_old`` and not positive (or not finite) at
+    ``t_old + h``.  Bisects ``x`` in ``[0, 1]`` for 80 halvings or down to a
+    few ulps of ``t_old``.
+
+    Returns
+    -------
+    float
+        ``x_hi``: the smallest bracket end where the event was found; the event
+        time is ``t_old + x_hi h``.
+    """
+    lo = 0.0
+    hi = 1.0
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        x2 = mid * mid
+        # the collocation polynomial of _dense_output, with this product order
+        for i in range(N_STATE):
+            ytmp[i] = y_old[i] + Qd[i, 0] * mid + Qd[i, 1] * x2 + Qd[i, 2] * x2 * mid
+        if _event(t_old + mid * h, ytmp, p, bound, ev) > 0.0:
+            lo = mid
+        else:
+            hi = mid
+        if (hi - lo) * h <= 4.0 * _EPS * max(1.0, abs(t_old)):
+            break
+    return hi
+
+
+@njit(cache=True, inline="always")
+def _fired(g):
+    """Whether an event function value ``g`` signals its event (``g <= 0`` or not finite)."""
+    return g <= 0.0 or not math.isfinite(g)
+
+
+@njit(cache=True, inline="always")
+def _first_event(t, y, t_old, h, y_old, Qd, p, bound, ytmp):
+    """The earliest terminal event in the step from ``t_old`` to ``t``, if any.
+
+    Checks both event functions (:func:`_event`) at the end of the step and
+    locates each one that fired with :func:`_bisect_event`.
+
+    Returns
+    -------
+    which : int
+        -1 for none, 0 filter singularity, 1 divergence.
+    t_ev : float
+        The event time (``inf`` for none).
+    """
+    which = -1
+    t_ev = math.inf
+    for ev in range(2):
+        if _fired(_event(t, y, p, bound, ev)):
+            hi = _bisect_event(t_old, h, y_old, Qd, p, bound, ev, ytmp)
+            if t_old + hi * h < t_ev:
+                t_ev = t_old + hi * h
+                which = ev
+    return which, t_ev
+
+
+@njit(cache=True, inline="always")
+def _sample_grid(t_lim, t, t_old, h, y, y_old, Qd, grid, gi, out_t, out_y, k_out, store,
+                 track, t_stat, p, err_max):
+    """Write the output-grid samples up to ``t_lim`` of the last step from its dense output.
+
+    A grid time equal to the step's end takes the step's state ``y``; the
+    others :func:`_dense_output`.  Updates the error maxima (:func:`_track`)
+    when tracking.
+
+    Returns
+    -------
+    gi : int
+        Index of the next grid time.
+    k_out : int
+        Number of samples written so far.
+    """
+    m = grid.shape[0]
+    while gi < m and grid[gi] <= t_lim:
+        tg = grid[gi]
+        gi += 1
+        row = k_out if store else 0
+        out_t[row] = tg
+        if tg == t:
+            for i in range(N_STATE):
+                out_y[row, i] = y[i]
+        else:
+            x = (tg - t_old) / h
+            x2 = x * x
+            x3 = x2 * x
+            for i in range(N_STATE):
+                out_y[row, i] = _dense_output(y_old[i], Qd[i, 0], Qd[i, 1], Qd[i, 2], x, x2,
+                                              x3)
+        if track and tg >= t_stat:
+            _track(tg, out_y[row], p, err_max)
+        k_out += 1
+    return gi, k_out
+
+
+@njit(cache=True, inline="always")
+def _sample_event(t_ev, t_old, h, y_old, Qd, out_t, out_y, k_out, store, track, t_stat, p,
+                  err_max):
+    """Write the event's sample from the dense output, unless a grid sample already has its time.
+
+    Returns
+    -------
+    int
+        Number of samples written so far.
+    """
+    row = k_out if store else 0
+    if not (store and out_t[k_out - 1] == t_ev):
+        out_t[row] = t_ev
+        x = (t_ev - t_old) / h
+        x2 = x * x
+        x3 = x2 * x
+        for i in range(N_STATE):
+            out_y[row, i] = _dense_output(y_old[i], Qd[i, 0], Qd[i, 1], Qd[i, 2], x, x2, x3)
+        if track and t_ev >= t_stat:
+            _track(t_ev, out_y[row], p, err_max)
+        k_out += 1
+    return k_out
+
+
+@njit(cache=True, inline="always")
+def _all_finite(y):
+    """Whether every component of the state is finite."""
+    for i in range(N_STATE):
+        if not math.isfinite(y[i]):
+            return False
+    return True
+
+
 @njit(cache=True)
 def integrate(y0, p, breaks, forces, n_seg, grid, opts, out_t, out_y, stats_out, err_out,
               store) -> int:
@@ -662,6 +1271,21 @@ def integrate(y0, p, breaks, forces, n_seg, grid, opts, out_t, out_y, stats_out,
     int
         ``STATUS_OK``, ``STATUS_FILTER_SINGULAR``, ``STATUS_DIVERGED`` or
         ``STATUS_SOLVER_FAILED``.
+
+    Notes
+    -----
+    One step (Hairer and Wanner II, sec. IV.8), each part an inlined helper:
+    the step clipped to the next disturbance breakpoint
+    (:func:`_clip_to_breakpoint`); the Newton start from the last collocation
+    polynomial (:func:`_newton_start`); the iteration matrices, factorised
+    when ``h`` or ``J`` changed (:func:`_factor_iteration_matrices`); the
+    simplified Newton iteration (:func:`_newton_iteration`), repeated once
+    with a fresh Jacobian when it fails; the error estimate
+    (:func:`_error_estimate`, :func:`_refined_error_estimate`); rejection
+    (:func:`_rejected_step_size`) or acceptance (:func:`_store_step`,
+    :func:`_accepted_step_factor`); the terminal events
+    (:func:`_first_event`), confirmed with smaller steps; the samples on the
+    output grid and at an event (:func:`_sample_grid`, :func:`_sample_event`).
     """
     n = N_STATE
     # RADAU5 maps the user tolerances onto its third-order error estimate
@@ -723,32 +1347,9 @@ def integrate(y0, p, breaks, forces, n_seg, grid, opts, out_t, out_y, stats_out,
     while gi < m and grid[gi] <= t:
         gi += 1
 
-    # initial step (Hairer, Norsett and Wanner I, sec. II.4)
     h_abs = opts[O_FIRST_STEP]
     if h_abs <= 0.0:
-        d0 = 0.0
-        d1 = 0.0
-        for i in range(n):
-            sc = atol + abs(y[i]) * rtol
-            d0 += (y[i] / sc) ** 2
-            d1 += (f[i] / sc) ** 2
-        d0 = math.sqrt(d0 / n)
-        d1 = math.sqrt(d1 / n)
-        h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
-        for i in range(n):
-            ytmp[i] = y[i] + h0 * f[i]
-        rhs(t + h0, ytmp, p, tau_w, ftmp)
-        stats[S_NFEV] += 1
-        d2 = 0.0
-        for i in range(n):
-            sc = atol + abs(y[i]) * rtol
-            d2 += ((ftmp[i] - f[i]) / sc) ** 2
-        d2 = math.sqrt(d2 / n) / h0
-        if max(d1, d2) <= 1e-15:
-            h1 = max(1e-6, h0 * 1e-3)
-        else:
-            h1 = (0.01 / max(d1, d2)) ** (1.0 / 6.0)
-        h_abs = min(100.0 * h0, h1)
+        h_abs = _initial_step(t, y, f, p, tau_w, rtol, atol, ytmp, ftmp, stats)
 
     h_old = -1.0
     err_old = -1.0
@@ -768,7 +1369,7 @@ def integrate(y0, p, breaks, forces, n_seg, grid, opts, out_t, out_y, stats_out,
     min_step = 0.0
 
     while status == STATUS_OK:
-        # ---- segment bookkeeping ---------------------------------------------
+        # ---- segments: a step never crosses a breakpoint ------------------------
         if t >= t_end_seg:
             if seg >= n_seg - 1:
                 break
@@ -807,45 +1408,24 @@ def integrate(y0, p, breaks, forces, n_seg, grid, opts, out_t, out_y, stats_out,
                 failed = True
                 break
             h_want = h_abs
-            t_new = t + h_abs
-            clipped = t_new >= t_end_seg
-            if clipped:
-                t_new = t_end_seg
-            h = t_new - t
+            t_new, h, clipped = _clip_to_breakpoint(t, h_abs, t_end_seg)
             h_abs = h
             stats[S_NSTEP] += 1
             for i in range(n):
                 scale[i] = atol + abs(y[i]) * rtol
             faccon = max(faccon, _EPS) ** 0.8
+            # stages: simplified Newton; once more with a fresh Jacobian if it fails
             converged = False
             while True:
-                # Newton start: extrapolate the last collocation polynomial
-                if have_sol:
-                    for st in range(3):
-                        x = 1.0 + _C[st] * h / h_sol
-                        x2 = x * x
-                        x3 = x2 * x
-                        for i in range(n):
-                            Z[st, i] = (y_old[i] + Qd[i, 0] * x + Qd[i, 1] * x2
-                                        + Qd[i, 2] * x3) - y[i]
-                else:
-                    Z[:, :] = 0.0
+                _newton_start(have_sol, h, h_sol, y, y_old, Qd, Z)
                 if not lu_ok or h != h_lu:
-                    mr = _MU_REAL / h
-                    mc = _MU_COMPLEX / h
-                    for i in range(n):
-                        for j in range(n):
-                            LUr[i, j] = -J[i, j]
-                            LUc[i, j] = -J[i, j]
-                        LUr[i, i] += mr
-                        LUc[i, i] += mc
                     stats[S_NLU] += 1
-                    if not (_lu_factor(LUr, pivr) and _lu_factor(LUc, pivc)):
-                        lu_ok = False
+                    lu_ok = _factor_iteration_matrices(h, J, LUr, pivr, LUc, pivc)
+                    if not lu_ok:
                         break
-                    lu_ok = True
                     h_lu = h
-                # simplified Newton iterations on the transformed system W = TI Z
+                # simplified Newton iteration, as in _newton_iteration, written out: an
+                # inlined call would cost ~7 % (reference counting of its 15 arrays)
                 mr = _MU_REAL / h
                 mc = _MU_COMPLEX / h
                 for st in range(3):
@@ -855,6 +1435,7 @@ def integrate(y0, p, breaks, forces, n_seg, grid, opts, out_t, out_y, stats_out,
                 dw_old = 0.0
                 rate = 0.0
                 n_iter = 0
+                converged = False
                 for k in range(_NEWTON_MAXITER):
                     n_iter = k + 1
                     finite = True
@@ -916,41 +1497,16 @@ def integrate(y0, p, breaks, forces, n_seg, grid, opts, out_t, out_y, stats_out,
                 faccon = 1.0
                 stats[S_NREJECT] += 1
                 continue
-            # error estimate (RADAU5): (mu_r/h I - J)^{-1} (f + Z^T E / h)
+            # the method is stiffly accurate: the last stage is the new state
             for i in range(n):
                 y_new[i] = y[i] + Z[2, i]
-                ze = (_E[0] * Z[0, i] + _E[1] * Z[1, i] + _E[2] * Z[2, i]) / h
-                ftmp[i] = ze
-                err_v[i] = f[i] + ze
-                scale[i] = atol + max(abs(y[i]), abs(y_new[i])) * rtol
-            _lu_solve(LUr, pivr, err_v)
-            acc = 0.0
-            for i in range(n):
-                q = err_v[i] / scale[i]
-                acc += q * q
-            err = math.sqrt(acc / n)
+            err = _error_estimate(y, y_new, Z, f, h, LUr, pivr, rtol, atol, err_v, ftmp, scale)
             if rejected and err > 1.0:
-                for i in range(n):
-                    ytmp[i] = y[i] + err_v[i]
-                rhs(t, ytmp, p, tau_w, err_v)
-                stats[S_NFEV] += 1
-                for i in range(n):
-                    err_v[i] += ftmp[i]
-                _lu_solve(LUr, pivr, err_v)
-                acc = 0.0
-                for i in range(n):
-                    q = err_v[i] / scale[i]
-                    acc += q * q
-                err = math.sqrt(acc / n)
+                err = _refined_error_estimate(t, y, p, tau_w, LUr, pivr, err_v, ftmp, scale,
+                                              ytmp, stats)
             safety = 0.9 * (2 * _NEWTON_MAXITER + 1) / (2 * _NEWTON_MAXITER + n_iter)
             if err > 1.0 or not math.isfinite(err):
-                if math.isfinite(err):
-                    fac = err ** -0.25
-                    if h_old > 0.0:
-                        fac *= min(1.0, h / h_old * (err_old / err) ** 0.25)
-                    h_abs = h * max(_MIN_FACTOR, safety * fac)
-                else:
-                    h_abs = h * _MIN_FACTOR
+                h_abs = _rejected_step_size(err, err_old, h, h_old, safety)
                 rejected = True
                 stats[S_NREJECT] += 1
                 continue
@@ -962,18 +1518,8 @@ def integrate(y0, p, breaks, forces, n_seg, grid, opts, out_t, out_y, stats_out,
         # ---- accepted ---------------------------------------------------------
         stats[S_NACCEPT] += 1
         recompute_jac = n_iter > 2 and rate > _THET
-        if err == 0.0:
-            factor = _MAX_FACTOR
-        else:
-            factor = err ** -0.25
-            if h_old > 0.0:
-                factor *= min(1.0, h / h_old * (err_old / err) ** 0.25)
-            factor = min(_MAX_FACTOR, safety * factor)
-        if rejected:
-            factor = min(1.0, factor)
-        if not recompute_jac and 1.0 <= factor < 1.2:
-            factor = 1.0
-        h_next = h * factor
+        h_next = h * _accepted_step_factor(err, err_old, h, h_old, safety, rejected,
+                                           recompute_jac)
         if clipped:
             # landed on a breakpoint: go on with the step size from before the clip
             h_next = max(h_next, h_want)
@@ -982,11 +1528,7 @@ def integrate(y0, p, breaks, forces, n_seg, grid, opts, out_t, out_y, stats_out,
             h_old = h
             err_old = max(err, 1e-2)
         t_old = t
-        for i in range(n):
-            y_old[i] = y[i]
-            for cc in range(3):
-                Qd[i, cc] = _P[0, cc] * Z[0, i] + _P[1, cc] * Z[1, i] + _P[2, cc] * Z[2, i]
-            y[i] = y_new[i]
+        _store_step(y, y_new, y_old, Z, Qd)
         h_sol = h
         have_sol = True
         t = t_new
@@ -1004,25 +1546,8 @@ def integrate(y0, p, breaks, forces, n_seg, grid, opts, out_t, out_y, stats_out,
         # ---- events -------------------------------------------------------------
         which = -1
         t_ev = math.inf
-        for ev in range(2):
-            g = _event(t, y, p, bound, ev)
-            if g <= 0.0 or not math.isfinite(g):
-                lo = 0.0
-                hi = 1.0
-                for _ in range(80):
-                    mid = 0.5 * (lo + hi)
-                    x2 = mid * mid
-                    for i in range(n):
-                        ytmp[i] = y_old[i] + Qd[i, 0] * mid + Qd[i, 1] * x2 + Qd[i, 2] * x2 * mid
-                    if _event(t_old + mid * h, ytmp, p, bound, ev) > 0.0:
-                        lo = mid
-                    else:
-                        hi = mid
-                    if (hi - lo) * h <= 4.0 * _EPS * max(1.0, abs(t_old)):
-                        break
-                if t_old + hi * h < t_ev:
-                    t_ev = t_old + hi * h
-                    which = ev
+        if _fired(_event(t, y, p, bound, 0)) or _fired(_event(t, y, p, bound, 1)):
+            which, t_ev = _first_event(t, y, t_old, h, y_old, Qd, p, bound, ytmp)
         if which >= 0 and n_confirm < _CONFIRM_RETRIES and h > 1e3 * min_step:
             # confirm an event with smaller steps before ending the run: a large
             # step through a stiff transient can overshoot |theta| -> pi/2
@@ -1044,42 +1569,15 @@ def integrate(y0, p, breaks, forces, n_seg, grid, opts, out_t, out_y, stats_out,
 
         # ---- outputs ------------------------------------------------------------
         t_lim = t if which < 0 else t_ev
-        while gi < m and grid[gi] <= t_lim:
-            tg = grid[gi]
-            gi += 1
-            row = k_out if store else 0
-            out_t[row] = tg
-            if tg == t:
-                for i in range(n):
-                    out_y[row, i] = y[i]
-            else:
-                x = (tg - t_old) / h
-                x2 = x * x
-                x3 = x2 * x
-                for i in range(n):
-                    out_y[row, i] = y_old[i] + Qd[i, 0] * x + Qd[i, 1] * x2 + Qd[i, 2] * x3
-            if track and tg >= t_stat:
-                _track(tg, out_y[row], p, err_max)
-            k_out += 1
+        if gi < m and grid[gi] <= t_lim:
+            gi, k_out = _sample_grid(t_lim, t, t_old, h, y, y_old, Qd, grid, gi, out_t, out_y,
+                                     k_out, store, track, t_stat, p, err_max)
         if which >= 0:
-            row = k_out if store else 0
-            if not (store and out_t[k_out - 1] == t_ev):
-                x = (t_ev - t_old) / h
-                x2 = x * x
-                x3 = x2 * x
-                out_t[row] = t_ev
-                for i in range(n):
-                    out_y[row, i] = y_old[i] + Qd[i, 0] * x + Qd[i, 1] * x2 + Qd[i, 2] * x3
-                if track and t_ev >= t_stat:
-                    _track(t_ev, out_y[row], p, err_max)
-                k_out += 1
+            k_out = _sample_event(t_ev, t_old, h, y_old, Qd, out_t, out_y, k_out, store,
+                                  track, t_stat, p, err_max)
             status = STATUS_FILTER_SINGULAR if which == 0 else STATUS_DIVERGED
             break
-        finite = True
-        for i in range(n):
-            if not math.isfinite(y[i]):
-                finite = False
-        if not finite:
+        if not _all_finite(y):
             t = t_old
             for i in range(n):
                 y[i] = y_old[i]

@@ -129,6 +129,11 @@ def warm_up() -> float:
 def unsupported_problem(problem: Any) -> str | None:
     """Why the compiled loop cannot run ``problem.sampled`` (a scenario's blocks), or None."""
     setup = problem.sampled
+    parts = ("controller", "plant", "sensors", "actuators", "environment", "options")
+    missing = [name for name in parts if not hasattr(setup, name)]
+    if missing:
+        return (f"scenario.sampled is not a sampled-loop set-up ({type(setup).__name__} has "
+                f"no {', '.join(missing)})")
     why = covers(setup.controller, setup.plant, setup.sensors, setup.actuators,
                  setup.environment)
     if why is None and type(problem.reference) not in (Sinusoid, Line):
