@@ -173,7 +173,7 @@ def simulate_sampled_batch(
     t_stat : float
         Start of the window of the RMS and peak statistics, s.
     chunk_size : int, optional
-        Runs per chunk (default: 8 per thread, at least 16).
+        Runs per chunk (default: 32 per thread).
     progress : callable, optional
         ``progress(done, total)`` after every chunk.
 
@@ -198,7 +198,7 @@ def simulate_sampled_batch(
             raise TypeError(f"scenario {i}: the compiled sampled loop does not cover it: {why}")
     old = numba.get_num_threads()
     use = old if threads is None else max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS))
-    size = int(chunk_size) if chunk_size is not None else max(16, 8 * use)
+    size = int(chunk_size) if chunk_size is not None else 32 * use
     if size < 1:
         raise ValueError(f"chunk_size must be >= 1, got {chunk_size!r}")
     code = np.full(n, STATUS_NOT_RUN, dtype=np.int8)
