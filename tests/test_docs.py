@@ -62,3 +62,39 @@ def test_errata_doc_names_only_existing_tests():
         tree = ast.parse((root / path).read_text())
         names = {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
         assert name in names, f"{path}::{name} named in paper-errata.md does not exist"
+
+
+def _section(path: Path, heading: str) -> str:
+    text = path.read_text()
+    start = text.index(heading)
+    end = text.find("\n## ", start + len(heading))
+    return text[start:end if end > 0 else None]
+
+
+def test_the_sampled_performance_figures_come_from_the_stored_bench_run():
+    """Every figure of the compiled sampled-loop table is the JSON's, rounded as printed."""
+    import json
+
+    sec = _section(DOCS / "performance.md", "## The sampled-data loop, compiled")
+    run = json.loads((DOCS / "bench-2026-12-14-realistic.json").read_text())["realistic"]
+    rows = {(r["scenario"], r["t_final_s"]): r for r in run["single"]}
+    mono, cs2 = rows[("realistic-monohull", 200.0)], rows[("realistic-cybership2", 120.0)]
+    for row in (mono, cs2):
+        assert f"{row['readable']['min_s']:.1f} s" in sec
+        assert f"{row['compiled']['min_s']:.3f} s" in sec
+        assert f"{row['speedup']:.0f}x" in sec
+        assert f"{row['readable']['nfev']:,} / {row['compiled']['nfev']:,}" in sec
+        assert f"{row['max_position_gap_m']:.1e} m" in sec
+    b = run["batch"]
+    assert f"took {b['wall_s']:.1f} s on {b['cores']} cores" in sec
+    assert f"{b['scaling']['median_speedup']:.2f}x" in sec
+    assert b["runs"] == 1000 and b["ok"] == 1000
+    assert f"{b['rms_x_after_60s_m']['median']:.2f} m" in sec
+
+
+def test_the_sampled_performance_example_runs(capsys):
+    blocks = _python_blocks(DOCS / "performance.md")
+    example = next(b for b in blocks if "monte_carlo(base" in b)
+    exec(compile(example, "performance.md", "exec"), {})  # our own docs, not input
+    out = capsys.readouterr().out.split()
+    assert out[0] == "compiled" and out[1] == "20"
