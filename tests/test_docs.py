@@ -98,3 +98,9 @@ def test_the_sampled_performance_example_runs(capsys):
     exec(compile(example, "performance.md", "exec"), {})  # our own docs, not input
     out = capsys.readouterr().out.split()
     assert out[0] == "compiled" and out[1] == "20"
+
+
+def test_the_realism_quick_use_example_runs(capsys):
+    (block,) = _python_blocks(DOCS / "realism.md")
+    exec(compile(block, "realism.md", "exec"), {})  # our own docs, not input
+    assert capsys.readouterr().out.startswith("ok [")
