@@ -19,7 +19,7 @@ The protocols of the roles are in :mod:`shiptrack.blocks`; see
 ``docs/paper-errata.md`` for the corrections to the printed paper.
 """
 
-from shiptrack.blocks import Controller, Observer
+from shiptrack.blocks import Controller, Estimate, Observer
 from shiptrack.control.controller import AtanTracking
 from shiptrack.control.sampled import Measurement, SampledController
 from shiptrack.io.report import summarize
@@ -42,6 +42,7 @@ __all__ = [
     "AtanTracking",
     "BatchResult",
     "Controller",
+    "Estimate",
     "Line",
     "LoopOptions",
     "Measurement",
@@ -50,6 +51,7 @@ __all__ = [
     "Plant",
     "RandomHeldForce",
     "SampledController",
+    "SampledBatchResult",
     "SampledResult",
     "Scenario",
     "ScenarioError",
@@ -74,13 +76,15 @@ __all__ = [
     "vessel_library",
 ]
 
-_COMPILED = {"simulate_batch", "monte_carlo", "BatchResult"}
+_COMPILED = {"simulate_batch": "batch", "monte_carlo": "batch", "BatchResult": "batch",
+             "SampledBatchResult": "sampled_batch"}
 
 
 def __getattr__(name: str):
     # The batch engine imports numba (about 0.3-0.5 s): only on first use.
     if name in _COMPILED:
-        from shiptrack.sim.compiled import batch
+        import importlib
 
-        return getattr(batch, name)
+        module = importlib.import_module(f"shiptrack.sim.compiled.{_COMPILED[name]}")
+        return getattr(module, name)
     raise AttributeError(f"module 'shiptrack' has no attribute {name!r}")
