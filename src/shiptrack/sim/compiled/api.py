@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from shiptrack.sim.compiled import kernels as _k
-from shiptrack.sim.compiled.cache import mark_compiled
+from shiptrack.sim.compiled.cache import ensure_fresh, mark_compiled
 from shiptrack.sim.compiled.coverage import unsupported_continuous as unsupported
 from shiptrack.sim.compiled.params import scenario_arrays
 from shiptrack.sim.continuous import output_grid
@@ -81,6 +81,7 @@ def integrate_arrays(
     stats : ndarray of int64 (N_STATS,)
         Counters, named by ``kernels.STAT_NAMES``.
     """
+    ensure_fresh("continuous")  # once per process: no stale cache of the inlined equations
     m = grid.size
     out_t = np.empty(m + 1)
     out_y = np.empty((m + 1, _k.N_STATE))
@@ -165,6 +166,7 @@ def warm_up() -> float:
     run measures no compilation.
     """
     start = time.perf_counter()
+    ensure_fresh("continuous")
     p = np.zeros(_k.N_PARAMS)
     for off in (_k.P_M, _k.P_MINV, _k.P_D, _k.P_MC, _k.P_DC):
         p[off:off + 9] = np.eye(3).ravel()

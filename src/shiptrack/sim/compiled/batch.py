@@ -28,6 +28,7 @@ from shiptrack.control.controller import AtanTracking
 from shiptrack.seeds import derive_key_seeds, derive_seeds
 from shiptrack.sim.compiled import kernels as _k
 from shiptrack.sim.compiled.api import status_of, unsupported
+from shiptrack.sim.compiled.cache import ensure_fresh
 from shiptrack.sim.compiled.kernels import N_STATE
 from shiptrack.sim.compiled.params import initial_state, pack_options, pack_params
 from shiptrack.sim.compiled.sampled_batch import SampledBatchResult, simulate_sampled_batch
@@ -141,6 +142,7 @@ def run_packed(
     -------
     BatchResult
     """
+    ensure_fresh("continuous")  # before the first kernel call (numba's cache may be stale)
     n = y0.shape[0]
     m = grid.size
     rows = m + 1 if store else 1

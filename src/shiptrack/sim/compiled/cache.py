@@ -2,28 +2,56 @@
 
 The marker is a small file written after the kernels are compiled into
 numba's cache (:func:`mark_compiled`).  Its name hashes everything that
-invalidates numba's cache (the source stamp of the engine's kernel module,
-numba's install, the Python version, ``NUMBA_CACHE_DIR``), so a stale marker is
-never trusted.
+invalidates the compiled code (the source stamps of the engine's kernel
+module *and* of the shared equations module, numba's install, the Python
+version, ``NUMBA_CACHE_DIR``), so a stale marker is never trusted.
+
+numba invalidates a function's disk cache only when the function's *own*
+source file changes.  Both engines inline the shared equation kernels of
+:mod:`shiptrack.sim.compiled.equations` (numba ``inline="always"``), so a
+change to that file alone would leave numba loading stale machine code for
+the engines.  :func:`ensure_fresh` closes that gap: called once per process
+before an engine's first kernel call, it flushes numba's cache of every
+dispatcher of the engine's module when the marker for the current stamps is
+missing, so numba recompiles them from the current sources (and the caller
+then writes the new marker).
+
+Importing this module does not import numba (:mod:`shiptrack.sim.compiled.policy`
+relies on that); :func:`ensure_fresh` imports the engine's module only when
+it has to flush.
 """
 
 from __future__ import annotations
 
 import hashlib
+import importlib
 import importlib.util
 import os
 import sys
 from pathlib import Path
 
-__all__ = ["marker_path", "mark_compiled", "KERNEL_MODULES", "GROUPS"]
+__all__ = [
+    "marker_path", "mark_compiled", "ensure_fresh", "source_modules", "KERNEL_MODULES",
+    "SHARED_MODULES", "GROUPS",
+]
 
-#: The compiled engines and the module that holds each one's numba functions; each
-#: has its own marker, stamped with its module's source.
+#: The compiled engines and the module that holds each one's numba functions.
 KERNEL_MODULES = {
     "continuous": "shiptrack.sim.compiled.kernels",
     "sampled": "shiptrack.sim.compiled.sampled_kernels",
 }
+#: Modules whose numba functions every engine inlines (``inline="always"``): each
+#: engine's marker is stamped with their sources as well as with its own module's.
+SHARED_MODULES: tuple[str, ...] = ("shiptrack.sim.compiled.equations",)
 GROUPS: tuple[str, ...] = tuple(KERNEL_MODULES)
+
+#: Groups :func:`ensure_fresh` has already checked in this process.
+_CHECKED: set[str] = set()
+
+
+def source_modules(group: str = "continuous") -> tuple[str, ...]:
+    """The modules whose sources ``group``'s compiled code is built from (its own first)."""
+    return (KERNEL_MODULES[group], *SHARED_MODULES)
 
 
 def _stamp(path: str | None) -> str:
@@ -37,18 +65,22 @@ def marker_path(group: str = "continuous") -> Path | None:
     """Where the compile marker of ``group`` lives, or None when there is no writable place.
 
     ``group`` is ``"continuous"`` (the Radau IIA path) or ``"sampled"`` (the
-    sampled-data loop); see :data:`KERNEL_MODULES`.
+    sampled-data loop); see :data:`KERNEL_MODULES`.  The name hashes the
+    source stamps of :func:`source_modules` (the engine's module and
+    :data:`SHARED_MODULES`).
 
     Beside numba's own cache: inside ``NUMBA_CACHE_DIR`` when it is set, else
     in ``shiptrack/sim/compiled/__pycache__`` (numba's in-tree cache), else in the
     user cache directory (``$XDG_CACHE_HOME/shiptrack`` or ``~/.cache/shiptrack``).
     """
-    kernels = importlib.util.find_spec(KERNEL_MODULES[group])
+    specs = [importlib.util.find_spec(name) for name in source_modules(group)]
     numba = importlib.util.find_spec("numba")
-    if kernels is None or numba is None or kernels.origin is None:
+    if numba is None or any(spec is None or spec.origin is None for spec in specs):
         return None
+    kernels = specs[0]
     cache_dir = os.environ.get("NUMBA_CACHE_DIR", "")
-    key = "|".join((_stamp(kernels.origin), _stamp(numba.origin), sys.version, cache_dir))
+    stamps = [_stamp(spec.origin) for spec in specs]
+    key = "|".join((*stamps, _stamp(numba.origin), sys.version, cache_dir))
     tag = "compiled" if group == "continuous" else f"compiled-{group}"
     name = f"shiptrack-{tag}-{hashlib.sha256(key.encode()).hexdigest()[:20]}"
     if cache_dir:
@@ -73,3 +105,58 @@ def mark_compiled(group: str = "continuous") -> None:
         path.touch()
     except OSError:
         pass  # no marker: compiled() then asks numba's cache every time
+
+
+def _dispatchers(module: object) -> list:
+    """The numba dispatchers defined in ``module`` (not those it imports), by name."""
+    name = getattr(module, "__name__", None)
+    found = []
+    for _name, obj in sorted(vars(module).items()):
+        py_func = getattr(obj, "py_func", None)
+        if getattr(py_func, "__module__", None) != name:
+            continue
+        if callable(getattr(getattr(obj, "_cache", None), "flush", None)):
+            found.append(obj)
+    return found
+
+
+def ensure_fresh(group: str = "continuous") -> bool:
+    """Flush numba's disk cache of ``group``'s kernels unless the marker vouches for it.
+
+    Call once per process before the first kernel call of the engine
+    (:func:`shiptrack.sim.compiled.api.integrate_arrays`,
+    :func:`shiptrack.sim.compiled.sampled.run_packed` and the ``warm_up``
+    functions do).  When the marker for the current source stamps
+    (:func:`marker_path`) does not exist, every numba dispatcher defined in
+    the engine's module (:data:`KERNEL_MODULES`) gets its cache flushed
+    (``dispatcher._cache.flush()``: numba empties its cache index), so numba
+    recompiles them from the current sources, those of the inlined
+    :mod:`shiptrack.sim.compiled.equations` included; the caller then writes
+    the marker (:func:`mark_compiled`).  With the marker present, or where no
+    marker can be written (then nothing can tell a stale cache), it does
+    nothing.  Later calls in the same process do nothing.
+
+    Returns
+    -------
+    bool
+        True when it flushed.
+    """
+    if group in _CHECKED:
+        return False
+    _CHECKED.add(group)
+    path = marker_path(group)
+    if path is None or path.exists():
+        return False
+    module = importlib.import_module(KERNEL_MODULES[group])
+    for dispatcher in _dispatchers(module):
+        index = getattr(getattr(dispatcher._cache, "_cache_file", None), "_index_path", None)
+        if index is not None and not os.path.exists(index):
+            continue  # nothing cached (an inlined helper never compiled on its own)
+        try:
+            dispatcher._cache.flush()
+        except OSError:
+            # an unwritable cache cannot be flushed: do not load from it in this process
+            from numba.core.caching import NullCache
+
+            dispatcher._cache = NullCache()
+    return True

@@ -20,11 +20,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quiet", action="store_true", help="print nothing")
     args = parser.parse_args(argv)
     from shiptrack.sim.compiled import api, policy, sampled
+    from shiptrack.sim.compiled.cache import ensure_fresh
 
-    engines = (("continuous loop (Radau IIA)", api), ("sampled-data loop", sampled))
+    engines = (("continuous loop (Radau IIA)", "continuous", api),
+               ("sampled-data loop", "sampled", sampled))
     try:
-        for name, module in engines:  # the continuous path first: auto uses it soonest
-            was_cached = module.is_compiled()
+        for name, group, module in engines:  # the continuous path first: auto uses it soonest
+            # A stale cache is flushed first (numba then keeps an empty index file).
+            was_cached = not ensure_fresh(group) and module.is_compiled()
             seconds = module.warm_up()
             if not args.quiet:
                 state = "loaded from the cache" if was_cached else "compiled into the cache"

@@ -38,15 +38,25 @@ gain ``k2`` (:data:`P_K2`), the reference and the controller's ``M``, ``D``
 :class:`~shiptrack.world.reference.Sinusoid` (``c1 = 0``) and
 :class:`~shiptrack.world.reference.Line` (``a = 0``) with one code path.
 
-The kernels are written out flat, without helper functions: numba compiles
-each helper separately, and a flat kernel both compiles several times faster
-and runs faster (no call overhead).
+The equations shared with the sampled-data engine -- the body-frame law
+(16) (:func:`shiptrack.sim.compiled.equations.law16_body`), ``J(psi)``,
+``C(nu) nu`` and the ``M^-1`` product of eq (1), the closed-form reference
+and the heading wrap -- are written once, in
+:mod:`shiptrack.sim.compiled.equations`, as numba ``inline="always"``
+functions on scalars; this module keeps what only the continuous loop needs
+(filter (12), the analytic Jacobian, the integrator).  numba splices an
+inlined function into its caller before typing, so :func:`rhs` and
+:func:`jacobian` still compile to flat functions with no call, with the
+floating-point operations in the order they had when written out here
+(results bit-identical).
 
-All compiled code of the fast path lives in this one module on purpose:
 numba's on-disk cache (``cache=True``) is invalidated when a function's own
-source file changes, not when a function it calls in another file changes.
-Keeping the kernels, the integrator and the batch driver together keeps the
-cache consistent.
+source file changes, not when a function it inlines from another file
+changes.  The compile marker is therefore stamped with ``equations.py`` too,
+and :func:`shiptrack.sim.compiled.cache.ensure_fresh` flushes this module's
+numba cache before its first use in a process when the marker for the
+current stamps is missing.  The integrator, the kernels and the batch
+driver stay together in this module.
 
 Integrator: Radau IIA of order 5
 --------------------------------
@@ -105,6 +115,18 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from shiptrack.sim.compiled.equations import (
+    body_to_earth,
+    earth_to_body,
+    law16_axis,
+    law16_body,
+    mat3_vec,
+    plant_acceleration_body,
+    reference_axis,
+    reference_position,
+    wrap_angle,
+)
+
 __all__ = [
     "N_STATE",
     "N_PARAMS",
@@ -152,81 +174,33 @@ N_PARAMS = 61
 #: Shape of the scratch array of :func:`jacobian`.
 N_WORK = (24, 7)
 
-_TWO_PI = 2.0 * math.pi
 
 
 @njit(cache=True, inline="always")
 def _control_law(t, eta0, eta1, psi, th0, th1, th2, p):
     """Control law (16) in the body frame, and what :func:`rhs` reuses from it.
 
-    Inlined (numba ``inline="always"``) into :func:`rhs` and
-    :func:`controller_step`, so both evaluate the same arithmetic with no call.
+    The reference at ``t`` (:func:`~shiptrack.sim.compiled.equations.reference_axis`),
+    the wrapped error and :func:`~shiptrack.sim.compiled.equations.law16_body`
+    with this module's parameter layout.  Inlined (numba ``inline="always"``)
+    into :func:`rhs` and :func:`controller_step`, so both evaluate the same
+    arithmetic with no call.
     Returns ``(tau0, tau1, tau2, A0, A1, A2, Cf0, Cf1, Cf2, vd0, vd1, vd2, c, s)``:
     the command, ``Atan e``, ``C_f``, ``eta_d'`` and ``cos psi``, ``sin psi``.
     """
-    k2 = p[P_K2]
     # reference eta_d, eta_d', eta_d''
-    arg0 = p[P_OMEGA] * t + p[P_PHASE]
-    arg1 = p[P_OMEGA + 1] * t + p[P_PHASE + 1]
-    arg2 = p[P_OMEGA + 2] * t + p[P_PHASE + 2]
-    s0 = math.sin(arg0)
-    s1 = math.sin(arg1)
-    s2 = math.sin(arg2)
-    vd0 = p[P_C1] + p[P_AMP] * p[P_OMEGA] * math.cos(arg0)
-    vd1 = p[P_C1 + 1] + p[P_AMP + 1] * p[P_OMEGA + 1] * math.cos(arg1)
-    vd2 = p[P_C1 + 2] + p[P_AMP + 2] * p[P_OMEGA + 2] * math.cos(arg2)
-    ad0 = -p[P_AMP] * p[P_OMEGA] * p[P_OMEGA] * s0
-    ad1 = -p[P_AMP + 1] * p[P_OMEGA + 1] * p[P_OMEGA + 1] * s1
-    ad2 = -p[P_AMP + 2] * p[P_OMEGA + 2] * p[P_OMEGA + 2] * s2
-    # tracking error, heading wrapped
-    e0 = eta0 - (p[P_C0] + p[P_C1] * t + p[P_AMP] * s0)
-    e1 = eta1 - (p[P_C0 + 1] + p[P_C1 + 1] * t + p[P_AMP + 1] * s1)
-    e2 = psi - (p[P_C0 + 2] + p[P_C1 + 2] * t + p[P_AMP + 2] * s2)
-    e2 = e2 - _TWO_PI * math.floor((e2 + math.pi) / _TWO_PI)
-    # Atan e, C_e, C_f = cos^2 theta (eqs 11, 15)
-    A0 = math.atan(e0)
-    A1 = math.atan(e1)
-    A2 = math.atan(e2)
-    Ce0 = 1.0 / (1.0 + e0 * e0)
-    Ce1 = 1.0 / (1.0 + e1 * e1)
-    Ce2 = 1.0 / (1.0 + e2 * e2)
-    cf = math.cos(th0)
-    Cf0 = cf * cf
-    cf = math.cos(th1)
-    Cf1 = cf * cf
-    cf = math.cos(th2)
-    Cf2 = cf * cf
-    # earth frame: g = k Atan f + Atan e, alpha, bracket of (16)
-    g0 = k2 * th0 / Cf0 + A0
-    g1 = k2 * th1 / Cf1 + A1
-    g2 = k2 * th2 / Cf2 + A2
-    a0 = -th0 - A0 + vd0
-    a1 = -th1 - A1 + vd1
-    a2 = -th2 - A2 + vd2
-    b0 = Ce0 * (-th0 - A0) + Cf0 * (-th0 + A0) - ad0
-    b1 = Ce1 * (-th1 - A1) + Cf1 * (-th1 + A1) - ad1
-    b2 = Ce2 * (-th2 - A2) + Cf2 * (-th2 + A2) - ad2
-    # body frame
+    r0, vd0, ad0, _ = reference_axis(t, p[P_C0], p[P_C1], p[P_AMP], p[P_OMEGA], p[P_PHASE])
+    r1, vd1, ad1, _ = reference_axis(t, p[P_C0 + 1], p[P_C1 + 1], p[P_AMP + 1],
+                                     p[P_OMEGA + 1], p[P_PHASE + 1])
+    r2, vd2, ad2, _ = reference_axis(t, p[P_C0 + 2], p[P_C1 + 2], p[P_AMP + 2],
+                                     p[P_OMEGA + 2], p[P_PHASE + 2])
+    # law (16) on the tracking error, heading wrapped
     c = math.cos(psi)
     s = math.sin(psi)
-    G0 = c * g0 + s * g1
-    G1 = -s * g0 + c * g1
-    be0 = c * a0 + s * a1
-    be1 = -s * a0 + c * a1
-    be2 = a2
-    B0 = c * b0 + s * b1 - be2 * be1  # B + beta_3 S beta
-    B1 = -s * b0 + c * b1 + be2 * be0
-    B2 = b2
-    # control law (16): -G - M_c (B + beta_3 S beta) + C_c(beta) beta + D_c beta
-    q0 = p[P_MC] * be0 + p[P_MC + 1] * be1 + p[P_MC + 2] * be2
-    q1 = p[P_MC + 3] * be0 + p[P_MC + 4] * be1 + p[P_MC + 5] * be2
-    tau0 = (-G0 - (p[P_MC] * B0 + p[P_MC + 1] * B1 + p[P_MC + 2] * B2) - q1 * be2
-            + (p[P_DC] * be0 + p[P_DC + 1] * be1 + p[P_DC + 2] * be2))
-    tau1 = (-G1 - (p[P_MC + 3] * B0 + p[P_MC + 4] * B1 + p[P_MC + 5] * B2) + q0 * be2
-            + (p[P_DC + 3] * be0 + p[P_DC + 4] * be1 + p[P_DC + 5] * be2))
-    tau2 = (-g2 - (p[P_MC + 6] * B0 + p[P_MC + 7] * B1 + p[P_MC + 8] * B2)
-            + q1 * be0 - q0 * be1
-            + (p[P_DC + 6] * be0 + p[P_DC + 7] * be1 + p[P_DC + 8] * be2))
+    tau0, tau1, tau2, A0, A1, A2, Cf0, Cf1, Cf2 = law16_body(
+        c, s, eta0 - r0, eta1 - r1, wrap_angle(psi - r2), th0, th1, th2,
+        vd0, vd1, vd2, ad0, ad1, ad2, p[P_K2], p, P_MC, p, P_DC,
+    )
     return tau0, tau1, tau2, A0, A1, A2, Cf0, Cf1, Cf2, vd0, vd1, vd2, c, s
 
 
@@ -257,21 +231,17 @@ def rhs(t: float, y: np.ndarray, p: np.ndarray, tau_w: np.ndarray, dy: np.ndarra
     tau0, tau1, tau2, A0, A1, A2, Cf0, Cf1, Cf2, vd0, vd1, vd2, c, s = _control_law(
         t, y[0], y[1], y[2], th0, th1, th2, p
     )
-    xd = c * u - s * v
-    yd = s * u + c * v
+    xd, yd = body_to_earth(c, s, u, v)
     # plant (1): M nu' = tau + tau_w - C(nu) nu - D nu
-    m0 = p[P_M] * u + p[P_M + 1] * v + p[P_M + 2] * r
-    m1 = p[P_M + 3] * u + p[P_M + 4] * v + p[P_M + 5] * r
-    f0 = tau0 + tau_w[0] + m1 * r - (p[P_D] * u + p[P_D + 1] * v + p[P_D + 2] * r)
-    f1 = tau1 + tau_w[1] - m0 * r - (p[P_D + 3] * u + p[P_D + 4] * v + p[P_D + 5] * r)
-    f2 = (tau2 + tau_w[2] - (m1 * u - m0 * v)
-          - (p[P_D + 6] * u + p[P_D + 7] * v + p[P_D + 8] * r))
+    d0, d1, d2 = mat3_vec(p, P_D, u, v, r)
+    n0, n1, n2 = plant_acceleration_body(tau0 + tau_w[0], tau1 + tau_w[1], tau2 + tau_w[2],
+                                         u, v, r, d0, d1, d2, p, P_M, P_MINV)
     dy[0] = xd
     dy[1] = yd
     dy[2] = r
-    dy[3] = p[P_MINV] * f0 + p[P_MINV + 1] * f1 + p[P_MINV + 2] * f2
-    dy[4] = p[P_MINV + 3] * f0 + p[P_MINV + 4] * f1 + p[P_MINV + 5] * f2
-    dy[5] = p[P_MINV + 6] * f0 + p[P_MINV + 7] * f1 + p[P_MINV + 8] * f2
+    dy[3] = n0
+    dy[4] = n1
+    dy[5] = n2
     # filter (12) for theta: theta' = C_f (Atan e - theta) + k2 (Atan e + theta + e')
     dy[6] = Cf0 * (A0 - th0) + k2 * (A0 + th0 + xd - vd0)
     dy[7] = Cf1 * (A1 - th1) + k2 * (A1 + th1 + yd - vd1)
@@ -340,26 +310,20 @@ def jacobian(
     work[0:9, :] = 0.0
     jac[:, :] = 0.0
     for i in range(3):
-        amp = p[P_AMP + i]
-        w = p[P_OMEGA + i]
-        arg = w * t + p[P_PHASE + i]
-        sn = math.sin(arg)
-        cs = math.cos(arg)
-        vd[i] = p[P_C1 + i] + amp * w * cs
-        ad[i] = -amp * w * w * sn
-        jd[i] = -amp * w * w * w * cs
-        e = y[i] - (p[P_C0 + i] + p[P_C1 + i] * t + amp * sn)
+        ref, vdi, adi, jdi = reference_axis(t, p[P_C0 + i], p[P_C1 + i], p[P_AMP + i],
+                                            p[P_OMEGA + i], p[P_PHASE + i])
+        vd[i] = vdi
+        ad[i] = adi
+        jd[i] = jdi
+        e = y[i] - ref
         if i == 2:
-            e = e - _TWO_PI * math.floor((e + math.pi) / _TWO_PI)
+            e = wrap_angle(e)
         th = y[6 + i]
-        Ae = math.atan(e)
-        Ce = 1.0 / (1.0 + e * e)
-        ct = math.cos(th)
-        Cf = ct * ct
+        Ae, Ce, Cf, gi, ai, bi = law16_axis(e, th, vdi, adi, k2)
         s2 = math.sin(2.0 * th)
-        gv[i] = k2 * th / Cf + Ae
-        av[i] = -th - Ae + vd[i]
-        bv[i] = Ce * (-th - Ae) + Cf * (-th + Ae) - ad[i]
+        gv[i] = gi
+        av[i] = ai
+        bv[i] = bi
         g_e = Ce
         g_t = k2 * (1.0 + 2.0 * th * math.tan(th)) / Cf
         b_e = -2.0 * e * Ce * Ce * (-th - Ae) - Ce * Ce + Cf * Ce
@@ -392,13 +356,10 @@ def jacobian(
         # filter rows: d theta_i' / d e_i and d theta_i
         jac[6 + i, i] = (Cf + k2) * Ce
         jac[6 + i, 6 + i] = -s2 * (Ae - th) - Cf + k2
-    G0 = c * gv[0] + s * gv[1]
-    G1 = -s * gv[0] + c * gv[1]
-    be0 = c * av[0] + s * av[1]
-    be1 = -s * av[0] + c * av[1]
+    G0, G1 = earth_to_body(c, s, gv[0], gv[1])
+    be0, be1 = earth_to_body(c, s, av[0], av[1])
     be2 = av[2]
-    B0 = c * bv[0] + s * bv[1]
-    B1 = -s * bv[0] + c * bv[1]
+    B0, B1 = earth_to_body(c, s, bv[0], bv[1])
     # K = d tau / d beta: first d(C_c(beta) beta)/d beta
     _coriolis_jacobian(p, P_MC, be0, be1, be2, K)
     for a in range(3):
@@ -435,8 +396,7 @@ def jacobian(
                 acc -= p[P_MINV + 3 * a + m] * (Q[m, b] + p[P_D + 3 * m + b])
             jac[3 + a, 3 + b] = acc
     # kinematics eta' = J(psi) nu, and the filter's k2 e' term
-    xd = c * u - s * v
-    yd = s * u + c * v
+    xd, yd = body_to_earth(c, s, u, v)
     jac[0, 2] = -yd
     jac[1, 2] = xd
     jac[0, 3] = c
@@ -452,10 +412,8 @@ def jacobian(
     jac[7, 4] = k2 * c
     jac[8, 5] = k2
     # dF/dt
-    ax0 = c * ad[0] + s * ad[1]
-    ax1 = -s * ad[0] + c * ad[1]
-    jx0 = c * jd[0] + s * jd[1]
-    jx1 = -s * jd[0] + c * jd[1]
+    ax0, ax1 = earth_to_body(c, s, ad[0], ad[1])
+    jx0, jx1 = earth_to_body(c, s, jd[0], jd[1])
     for a in range(3):
         w_a = (K[a, 0] * ax0 + K[a, 1] * ax1 + K[a, 2] * ad[2]
                + p[P_MC + 3 * a] * jx0 + p[P_MC + 3 * a + 1] * jx1 + p[P_MC + 3 * a + 2] * jd[2])
@@ -615,9 +573,9 @@ def _event(t, y, p, bound, which) -> float:
     """Event function ``which`` of :mod:`shiptrack.sim.continuous`: 0 singular, 1 diverged."""
     if which == 0:
         return (_HALF_PI - SINGULAR_MARGIN) - max(abs(y[6]), abs(y[7]), abs(y[8]))
-    ex = abs(y[0] - (p[P_C0] + p[P_C1] * t + p[P_AMP] * math.sin(p[P_OMEGA] * t + p[P_PHASE])))
-    ey = abs(y[1] - (p[P_C0 + 1] + p[P_C1 + 1] * t
-                     + p[P_AMP + 1] * math.sin(p[P_OMEGA + 1] * t + p[P_PHASE + 1])))
+    ex = abs(y[0] - reference_position(t, p[P_C0], p[P_C1], p[P_AMP], p[P_OMEGA], p[P_PHASE]))
+    ey = abs(y[1] - reference_position(t, p[P_C0 + 1], p[P_C1 + 1], p[P_AMP + 1],
+                                       p[P_OMEGA + 1], p[P_PHASE + 1]))
     return bound - max(ex, ey)
 
 
@@ -625,10 +583,10 @@ def _event(t, y, p, bound, which) -> float:
 def _track(t, y, p, err_max) -> None:
     """Update the running maxima of ``|e_i|`` (heading wrapped) with the sample ``(t, y)``."""
     for i in range(3):
-        e = y[i] - (p[P_C0 + i] + p[P_C1 + i] * t
-                    + p[P_AMP + i] * math.sin(p[P_OMEGA + i] * t + p[P_PHASE + i]))
+        e = y[i] - reference_position(t, p[P_C0 + i], p[P_C1 + i], p[P_AMP + i],
+                                     p[P_OMEGA + i], p[P_PHASE + i])
         if i == 2:
-            e = e - _TWO_PI * math.floor((e + math.pi) / _TWO_PI)
+            e = wrap_angle(e)
         if abs(e) > err_max[i]:
             err_max[i] = abs(e)
 
@@ -1424,67 +1382,10 @@ def integrate(y0, p, breaks, forces, n_seg, grid, opts, out_t, out_y, stats_out,
                     if not lu_ok:
                         break
                     h_lu = h
-                # simplified Newton iteration, as in _newton_iteration, written out: an
-                # inlined call would cost ~7 % (reference counting of its 15 arrays)
-                mr = _MU_REAL / h
-                mc = _MU_COMPLEX / h
-                for st in range(3):
-                    for i in range(n):
-                        W[st, i] = (_TI[st, 0] * Z[0, i] + _TI[st, 1] * Z[1, i]
-                                    + _TI[st, 2] * Z[2, i])
-                dw_old = 0.0
-                rate = 0.0
-                n_iter = 0
-                converged = False
-                for k in range(_NEWTON_MAXITER):
-                    n_iter = k + 1
-                    finite = True
-                    for st in range(3):
-                        for i in range(n):
-                            ytmp[i] = y[i] + Z[st, i]
-                        rhs(t + _C[st] * h, ytmp, p, tau_w, F[st])
-                        for i in range(n):
-                            if not math.isfinite(F[st, i]):
-                                finite = False
-                    stats[S_NFEV] += 3
-                    if not finite:
-                        break
-                    for i in range(n):
-                        f0 = F[0, i]
-                        f1 = F[1, i]
-                        f2 = F[2, i]
-                        wr[i] = _TI[0, 0] * f0 + _TI[0, 1] * f1 + _TI[0, 2] * f2 - mr * W[0, i]
-                        wc[i] = ((_TI[1, 0] * f0 + _TI[1, 1] * f1 + _TI[1, 2] * f2)
-                                 + 1j * (_TI[2, 0] * f0 + _TI[2, 1] * f1 + _TI[2, 2] * f2)
-                                 - mc * (W[1, i] + 1j * W[2, i]))
-                    _lu_solve(LUr, pivr, wr)
-                    _lu_solve(LUc, pivc, wc)
-                    acc = 0.0
-                    for i in range(n):
-                        q0 = wr[i] / scale[i]
-                        q1 = wc[i].real / scale[i]
-                        q2 = wc[i].imag / scale[i]
-                        acc += q0 * q0 + q1 * q1 + q2 * q2
-                    dw = math.sqrt(acc / (3 * n))
-                    if k > 0:
-                        rate = dw / dw_old
-                        if rate >= 1.0:
-                            break
-                        faccon = rate / (1.0 - rate)
-                        if rate ** (_NEWTON_MAXITER - 1 - k) / (1.0 - rate) * dw > newton_tol:
-                            break
-                    for i in range(n):
-                        W[0, i] += wr[i]
-                        W[1, i] += wc[i].real
-                        W[2, i] += wc[i].imag
-                    for st in range(3):
-                        for i in range(n):
-                            Z[st, i] = (_T[st, 0] * W[0, i] + _T[st, 1] * W[1, i]
-                                        + _T[st, 2] * W[2, i])
-                    if dw == 0.0 or faccon * dw <= newton_tol:
-                        converged = True
-                        break
-                    dw_old = dw
+                converged, n_iter, rate, faccon = _newton_iteration(
+                    t, y, h, p, tau_w, LUr, pivr, LUc, pivc, scale, newton_tol, faccon,
+                    Z, W, F, ytmp, wr, wc, stats,
+                )
                 if converged or current_jac:
                     break
                 jacobian(t, y, p, J, jwork, dfdt)

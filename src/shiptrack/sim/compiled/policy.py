@@ -7,7 +7,8 @@ path does not cover) never pays numba's import and cache-loading time (about
 
 The marker is a small file written after the kernels are compiled into
 numba's cache (:func:`mark_compiled`).  Its name hashes everything that
-invalidates numba's cache (the kernels' source stamp, numba's install, the
+invalidates the compiled code (the source stamps of the engine's kernel module
+and of the shared :mod:`shiptrack.sim.compiled.equations`, numba's install, the
 Python version, ``NUMBA_CACHE_DIR``), so a stale marker is never trusted; when
 it exists, :func:`compiled` still asks numba's own cache
 (:func:`shiptrack.sim.compiled.api.is_compiled`) before saying yes.

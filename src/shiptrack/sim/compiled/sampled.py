@@ -37,7 +37,7 @@ from shiptrack.control.controller import AtanTracking
 from shiptrack.control.sampled import SampledController
 from shiptrack.model.plant import Plant
 from shiptrack.model.vessel import Vessel
-from shiptrack.sim.compiled.cache import mark_compiled
+from shiptrack.sim.compiled.cache import ensure_fresh, mark_compiled
 from shiptrack.sim.options import EXPLICIT_METHODS
 from shiptrack.sim.result import Status
 from shiptrack.sim.sampled_loop import LoopOptions, SampledResult
@@ -107,6 +107,7 @@ def warm_up() -> float:
     from shiptrack.world.vessel_library import load
 
     start = time.perf_counter()
+    ensure_fresh("sampled")
     rec = load("monohull-32m")
     ctrl = SampledController(AtanTracking(rec.vessel(), -1.5), Line([0, 0, 0], [1, 0, 0]), 0.1)
     env = Environment(current=ConstantCurrent(0.1, 0.0), wind=Wind(5.0, 1.0, seed=1),
@@ -472,6 +473,7 @@ def run_packed(batch: dict[str, Any], parallel: bool = True, rows: slice | None 
     arrays are views, so the chunk's results land in the batch's outputs.
     """
     global _MARKED
+    ensure_fresh("sampled")  # once per process: no stale cache of the inlined equations
     k = _kernels()
     A, B, C, E5, E3, _, _ = tableau(batch["method"])
     sel = slice(None) if rows is None else rows

@@ -7,11 +7,19 @@ readable form.  The Python glue (:mod:`shiptrack.sim.compiled.sampled`)
 realises the random streams with the blocks' own ``realise()`` methods and
 packs them into the arrays documented below.
 
-All compiled code of the sampled path lives in this one file on purpose:
-numba's on-disk cache is invalidated only when a function's *own* source
-file changes, so a helper in another file could change without recompiling
-its callers.  The module imports only :mod:`math`, :mod:`numpy` and
-:mod:`numba`.
+The equations the sampled path shares with the continuous engine -- control
+law (16) in the body frame (:func:`shiptrack.sim.compiled.equations.law16_body`),
+``J(psi)``, ``C(nu) nu`` and the ``M^-1`` product of eq (1), the closed-form
+reference and :func:`wrap_angle` -- come from
+:mod:`shiptrack.sim.compiled.equations` (numba ``inline="always"``, so they
+are compiled into the callers here with no call and unchanged rounding); the
+rest of the sampled path's compiled code lives in this file.  numba's
+on-disk cache is invalidated only when a function's *own* source file
+changes, so the compile marker is stamped with ``equations.py`` too and
+:func:`shiptrack.sim.compiled.cache.ensure_fresh` flushes this module's
+numba cache when the marker for the current stamps is missing.  The module
+imports only :mod:`math`, :mod:`numpy`, :mod:`numba` and
+:mod:`shiptrack.sim.compiled.equations`.
 
 Blocks (readable form in brackets)
 ----------------------------------
@@ -91,6 +99,16 @@ import math
 
 import numpy as np
 from numba import njit, prange
+
+from shiptrack.sim.compiled.equations import (
+    body_to_earth,
+    earth_to_body,
+    law16_alpha,
+    law16_body,
+    plant_acceleration_body,
+    reference_axis,
+    wrap_angle,
+)
 
 # -- status and end codes ------------------------------------------------------------
 
@@ -200,7 +218,6 @@ F_T1 = 7
 F_T2 = 8
 N_FINFO = 9
 
-_TWO_PI = 2.0 * math.pi
 _TWO_OVER_PI = 0.6366197723675814
 # pi/2 split in three 33-bit parts (fdlibm's pio2_1, pio2_2, pio2_3): n * part is exact
 # for |n| < 2^20, so the reduction is accurate for |x| < 1.6e6 rad.
@@ -249,12 +266,6 @@ def sincos(x: float) -> tuple[float, float]:
 
 
 @njit(cache=True)
-def wrap_angle(a: float) -> float:
-    """Angle wrapped to ``[-pi, pi)``, rad (``shiptrack.model.dynamics.wrap_angle``)."""
-    return a - _TWO_PI * math.floor((a + math.pi) / _TWO_PI)
-
-
-@njit(cache=True)
 def reference(t: float, par: np.ndarray, out: np.ndarray, off: int = P_REF) -> None:
     """``eta_d, eta_d', eta_d''`` at ``t`` (s) into ``out[0:3], out[3:6], out[6:9]``.
 
@@ -264,15 +275,11 @@ def reference(t: float, par: np.ndarray, out: np.ndarray, off: int = P_REF) -> N
     ``off``: ``P_REF`` (the controller's) or ``P_REFR`` (the recorded one).
     """
     for i in range(3):
-        c0 = par[off + i]
-        c1 = par[off + 3 + i]
-        a = par[off + 6 + i]
-        w = par[off + 9 + i]
-        arg = w * t + par[off + 12 + i]
-        s = math.sin(arg)
-        out[i] = c0 + c1 * t + a * s
-        out[3 + i] = c1 + a * w * math.cos(arg)
-        out[6 + i] = -a * w * w * s
+        r, vd, ad, _ = reference_axis(t, par[off + i], par[off + 3 + i], par[off + 6 + i],
+                                      par[off + 9 + i], par[off + 12 + i])
+        out[i] = r
+        out[3 + i] = vd
+        out[6 + i] = ad
 
 
 # -- plant and environment -----------------------------------------------------------
@@ -303,8 +310,9 @@ def plant_acceleration(
     par : ndarray
         Packed parameters (``P_M``, ``P_MINV``, ``P_D``, ``P_DABS``, ``P_DSQ``).
     """
-    ur = u - (c * cx + s * cy)
-    vr = v - (-s * cx + c * cy)
+    cu, cv = earth_to_body(c, s, cx, cy)
+    ur = u - cu
+    vr = v - cv
     rr = r
     au = abs(ur)
     av = abs(vr)
@@ -312,15 +320,9 @@ def plant_acceleration(
     uu = ur * ur
     vv = vr * vr
     rq = rr * rr
-    # Coriolis: p = (M nu)[:2], C(nu) nu = [-p2 r, p1 r, p2 u - p1 v]
-    p1 = par[P_M] * u + par[P_M + 1] * v + par[P_M + 2] * r
-    p2 = par[P_M + 3] * u + par[P_M + 4] * v + par[P_M + 5] * r
-    f0 = t0 + p2 * r
-    f1 = t1 - p1 * r
-    f2 = t2 - (p2 * u - p1 * v)
-    g0 = 0.0
-    g1 = 0.0
-    g2 = 0.0
+    dm0 = 0.0
+    dm1 = 0.0
+    dm2 = 0.0
     for i in range(3):
         d0 = (par[P_D + 3 * i] + au * par[P_DABS + 3 * i] + av * par[P_DABS + 9 + 3 * i]
               + ar * par[P_DABS + 18 + 3 * i] + uu * par[P_DSQ + 3 * i]
@@ -335,16 +337,13 @@ def plant_acceleration(
               + rq * par[P_DSQ + 18 + 3 * i + 2])
         df = d0 * ur + d1 * vr + d2 * rr
         if i == 0:
-            g0 = f0 - df
+            dm0 = df
         elif i == 1:
-            g1 = f1 - df
+            dm1 = df
         else:
-            g2 = f2 - df
-    return (
-        par[P_MINV] * g0 + par[P_MINV + 1] * g1 + par[P_MINV + 2] * g2,
-        par[P_MINV + 3] * g0 + par[P_MINV + 4] * g1 + par[P_MINV + 5] * g2,
-        par[P_MINV + 6] * g0 + par[P_MINV + 7] * g1 + par[P_MINV + 8] * g2,
-    )
+            dm2 = df
+    # eq (1) with the Coriolis term C(nu) nu of the true velocity
+    return plant_acceleration_body(t0, t1, t2, u, v, r, dm0, dm1, dm2, par, P_M, P_MINV)
 
 
 @njit(cache=True)
@@ -417,8 +416,9 @@ def wind_force(
     """
     wx = speed * par[P_WIND + 2]
     wy = speed * par[P_WIND + 3]
-    au = (c * wx + s * wy) - u
-    av = (-s * wx + c * wy) - v
+    bx, by = earth_to_body(c, s, wx, wy)
+    au = bx - u
+    av = by - v
     rho = par[P_WIND + 10]
     mag = math.sqrt(au * au + av * av)
     h = 0.5 * rho * mag
@@ -741,7 +741,8 @@ def sampled_command(
     - Atan e) + C_f(-theta + Atan e) - eta_d'') + C_eta(alpha) alpha + D_eta alpha``,
     ``alpha = -theta - Atan e + eta_d'``, evaluated in the body frame as
     ``-G - M (B + beta_3 S beta) + C(beta) beta + D beta`` (``beta = J^T alpha``;
-    see :mod:`shiptrack.sim.compiled.kernels`).  Implicit form (``explicit``
+    :func:`shiptrack.sim.compiled.equations.law16_body`, shared with
+    :mod:`shiptrack.sim.compiled.kernels`).  Implicit form (``explicit``
     False and ``k2 < 0``): the high-gain term is replaced by
     ``K_eff theta``, ``K_eff = (diag(C_f/|k2|) + h M_eta^-1)^-1``.  ``Mc``,
     ``Dc`` are the controller's row-major 3x3 matrices; ``e`` has a wrapped
@@ -751,35 +752,13 @@ def sampled_command(
     kk = 0.0 if implicit else k2
     c = math.cos(psi)
     s = math.sin(psi)
-    A = np.empty(3)
-    Cf = np.empty(3)
-    g = np.empty(3)
-    al = np.empty(3)
-    br = np.empty(3)
-    for i in range(3):
-        A[i] = math.atan(e[i])
-        Ce = 1.0 / (1.0 + e[i] * e[i])
-        cf = math.cos(theta[i])
-        Cf[i] = cf * cf
-        g[i] = kk * theta[i] / Cf[i] + A[i]
-        al[i] = -theta[i] - A[i] + vd[i]
-        br[i] = Ce * (-theta[i] - A[i]) + Cf[i] * (-theta[i] + A[i]) - ad[i]
-    G0 = c * g[0] + s * g[1]
-    G1 = -s * g[0] + c * g[1]
-    be0 = c * al[0] + s * al[1]
-    be1 = -s * al[0] + c * al[1]
-    be2 = al[2]
-    B0 = c * br[0] + s * br[1] - be2 * be1
-    B1 = -s * br[0] + c * br[1] + be2 * be0
-    B2 = br[2]
-    q0 = Mc[0] * be0 + Mc[1] * be1 + Mc[2] * be2
-    q1 = Mc[3] * be0 + Mc[4] * be1 + Mc[5] * be2
-    out[0] = (-G0 - (Mc[0] * B0 + Mc[1] * B1 + Mc[2] * B2) - q1 * be2
-              + (Dc[0] * be0 + Dc[1] * be1 + Dc[2] * be2))
-    out[1] = (-G1 - (Mc[3] * B0 + Mc[4] * B1 + Mc[5] * B2) + q0 * be2
-              + (Dc[3] * be0 + Dc[4] * be1 + Dc[5] * be2))
-    out[2] = (-g[2] - (Mc[6] * B0 + Mc[7] * B1 + Mc[8] * B2) + q1 * be0 - q0 * be1
-              + (Dc[6] * be0 + Dc[7] * be1 + Dc[8] * be2))
+    tau0, tau1, tau2, _, _, _, Cf0, Cf1, Cf2 = law16_body(
+        c, s, e[0], e[1], e[2], theta[0], theta[1], theta[2], vd[0], vd[1], vd[2],
+        ad[0], ad[1], ad[2], kk, Mc, 0, Dc, 0,
+    )
+    out[0] = tau0
+    out[1] = tau1
+    out[2] = tau2
     if implicit:
         # M_eta^-1 = J M^-1 J^T; K_eff theta = (diag(C_f/|k2|) + h M_eta^-1)^-1 theta
         Mm = np.empty((3, 3))
@@ -804,11 +783,12 @@ def sampled_command(
                     for b in range(3):
                         acc += J[i, a] * Mi[a, b] * J[j, b]
                 Ka[i, j] = h * acc
-            Ka[i, i] += Cf[i] / -k2
+            Ka[i, i] += (Cf0 if i == 0 else Cf1 if i == 1 else Cf2) / -k2
         hi = np.empty(3)
         _solve3(Ka, theta, hi)
-        out[0] += c * hi[0] + s * hi[1]
-        out[1] += -s * hi[0] + c * hi[1]
+        hb0, hb1 = earth_to_body(c, s, hi[0], hi[1])
+        out[0] += hb0
+        out[1] += hb1
         out[2] += hi[2]
 
 
@@ -854,7 +834,7 @@ def controller_step(
                 ew = cs[C_ELIFT + i]
                 if i == 2:
                     ew = wrap_angle(ew)
-                vel = -cs[C_THETA + i] - math.atan(ew) + ref[3 + i]
+                vel = law16_alpha(cs[C_THETA + i], math.atan(ew), ref[3 + i])
                 guess[i] = cs[C_ETA + i] + dt * vel
         else:
             for i in range(3):
@@ -972,8 +952,7 @@ def rhs(
     e2 += rf[2]
     cx, cy = current_velocity(t, par, cur)
     n0, n1, n2 = plant_acceleration(u, v, r, a0 + e0, a1 + e1, a2 + e2, cx, cy, c, s, par)
-    dy[0] = c * u - s * v
-    dy[1] = s * u + c * v
+    dy[0], dy[1] = body_to_earth(c, s, u, v)
     dy[2] = r
     dy[3] = n0
     dy[4] = n1

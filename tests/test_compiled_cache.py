@@ -1,0 +1,221 @@
+"""The compile marker and :func:`ensure_fresh`: no stale machine code from the shared equations.
+
+numba invalidates a function's disk cache only when its own source file
+changes; both engines inline :mod:`shiptrack.sim.compiled.equations`.  The
+marker is therefore stamped with that file too, and ``ensure_fresh`` flushes
+an engine's numba cache when the marker for the current stamps is missing.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from shiptrack.sim.compiled import cache
+
+EQUATIONS = "shiptrack.sim.compiled.equations"
+
+
+@pytest.mark.parametrize("group", cache.GROUPS)
+def test_marker_is_stamped_with_the_shared_equations(group, monkeypatch, tmp_path):
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    assert cache.source_modules(group) == (cache.KERNEL_MODULES[group], EQUATIONS)
+    before = cache.marker_path(group)
+    assert before is not None and before.parent == tmp_path
+    assert cache.marker_path(group) == before  # deterministic
+    real = cache._stamp
+
+    def touched(name):
+        def stamp(path):
+            return real(path) + ("+edited" if path and path.endswith(name) else "")
+        return stamp
+
+    engine_file = Path(importlib.util.find_spec(cache.KERNEL_MODULES[group]).origin).name
+    for edited in ("equations.py", engine_file):
+        monkeypatch.setattr(cache, "_stamp", touched(edited))
+        after = cache.marker_path(group)
+        assert after is not None and after.parent == tmp_path
+        assert after.name != before.name, f"an edit of {edited} must change the marker"
+    monkeypatch.setattr(cache, "_stamp", touched("no-such-file.py"))
+    assert cache.marker_path(group) == before
+
+
+def test_the_two_engines_have_different_markers(monkeypatch, tmp_path):
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    assert cache.marker_path("continuous") != cache.marker_path("sampled")
+
+
+FAKE_ENGINE = '''
+class _Cache:
+    def __init__(self, index):
+        self._cache_file = type("F", (), {"_index_path": index})()
+        self.flushed = 0
+
+    def flush(self):
+        self.flushed += 1
+
+
+class _Dispatcher:
+    def __init__(self, name, module, index):
+        self.py_func = type("P", (), {"__module__": module, "__name__": name})()
+        self._cache = _Cache(index)
+
+
+INDEX = {index!r}
+own = _Dispatcher("own", __name__, INDEX)
+own2 = _Dispatcher("own2", __name__, INDEX)
+never_cached = _Dispatcher("never_cached", __name__, INDEX + ".missing")
+imported = _Dispatcher("imported", "somewhere.else", INDEX)
+not_a_dispatcher = 3.0
+'''
+
+
+@pytest.fixture
+def fake_group(monkeypatch, tmp_path):
+    """A group ``fake`` whose kernel module holds fake dispatchers (no numba)."""
+    src = tmp_path / "src"
+    src.mkdir()
+    index = tmp_path / "f.nbi"
+    index.write_bytes(b"")
+    text = FAKE_ENGINE.replace("{index!r}", repr(str(index)))
+    (src / "fake_engine_for_cache_test.py").write_text(text)
+    monkeypatch.syspath_prepend(str(src))
+    monkeypatch.setitem(cache.KERNEL_MODULES, "fake", "fake_engine_for_cache_test")
+    monkeypatch.setattr(cache, "_CHECKED", set())
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.delitem(sys.modules, "fake_engine_for_cache_test", raising=False)
+    return importlib.import_module("fake_engine_for_cache_test")
+
+
+def test_ensure_fresh_flushes_the_engine_when_the_marker_is_missing(fake_group):
+    m = fake_group
+    assert not cache.marker_path("fake").exists()
+    assert cache.ensure_fresh("fake") is True
+    assert (m.own._cache.flushed, m.own2._cache.flushed) == (1, 1)
+    assert m.imported._cache.flushed == 0  # the shared module's own cache is numba's business
+    assert m.never_cached._cache.flushed == 0  # no index: nothing to flush, no file created
+    assert cache.ensure_fresh("fake") is False  # once per process
+    assert m.own._cache.flushed == 1
+
+
+def test_ensure_fresh_trusts_a_present_marker(fake_group):
+    m = fake_group
+    cache.mark_compiled("fake")
+    assert cache.marker_path("fake").exists()
+    assert cache.ensure_fresh("fake") is False
+    assert m.own._cache.flushed == 0 and m.own2._cache.flushed == 0
+
+
+@pytest.mark.parametrize(
+    ("group", "names"),
+    [("continuous", {"integrate", "integrate_many", "rhs", "jacobian", "controller_step"}),
+     ("sampled", {"run_one", "run_batch", "rhs", "sampled_command", "plant_acceleration"})],
+)
+def test_ensure_fresh_covers_every_dispatcher_of_the_real_engines(group, names):
+    module = importlib.import_module(cache.KERNEL_MODULES[group])
+    found = {d.py_func.__name__ for d in cache._dispatchers(module)}
+    assert names <= found
+    equations = importlib.import_module(EQUATIONS)
+    shared = {d.py_func.__name__ for d in cache._dispatchers(equations)}
+    assert {"law16_body", "wrap_angle", "coriolis_force"} <= shared
+    # the engine modules import the shared kernels; those are not flushed as the engine's
+    assert not any(d.py_func.__module__ != module.__name__ for d in cache._dispatchers(module))
+
+
+def test_cache_module_and_cold_policy_import_no_numba(tmp_path):
+    code = textwrap.dedent("""
+        import sys
+        from shiptrack.sim.compiled import cache, policy
+        assert "ensure_fresh" in dir(cache)
+        assert policy.compiled() is False
+        assert policy.compiled("sampled") is False
+        assert "numba" not in sys.modules, "numba was imported"
+    """)
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "empty")}
+    subprocess.run([sys.executable, "-c", code], check=True, env=env, timeout=60)
+
+
+# -- the real thing: numba, an inlined shared kernel, a source edit ------------------
+
+TOY_EQUATIONS = '''
+from numba import njit
+
+
+@njit(cache=True, inline="always")
+def g(x):
+    return x + {add}
+'''
+
+TOY_ENGINE = '''
+from numba import njit
+
+from toy_equations_for_cache_test import g
+
+
+@njit(cache=True)
+def f(x):
+    return 2.0 * g(x)
+'''
+
+DRIVER = '''
+import json
+import sys
+
+from shiptrack.sim.compiled import cache
+
+cache.KERNEL_MODULES["toy"] = "toy_engine_for_cache_test"
+cache.SHARED_MODULES = ("toy_equations_for_cache_test",)
+flushed = cache.ensure_fresh("toy") if sys.argv[1] == "fresh" else None
+marker = cache.marker_path("toy")
+had_marker = marker.exists()
+import toy_engine_for_cache_test as eng
+
+value = eng.f(1.0)
+cache.mark_compiled("toy")
+print(json.dumps({"flushed": flushed, "value": value, "had_marker": had_marker,
+                  "hits": sum(eng.f.stats.cache_hits.values())}))
+'''
+
+
+def test_ensure_fresh_recompiles_after_an_edit_of_the_inlined_equations(tmp_path):
+    src = tmp_path / "src"
+    src.mkdir()
+    eq = src / "toy_equations_for_cache_test.py"
+    eq.write_text(TOY_EQUATIONS.format(add="1.0"))
+    (src / "toy_engine_for_cache_test.py").write_text(TOY_ENGINE)
+    (tmp_path / "driver.py").write_text(DRIVER)
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba-cache"),
+           "PYTHONPATH": os.pathsep.join([str(src), os.environ.get("PYTHONPATH", "")]),
+           "PYTHONDONTWRITEBYTECODE": "1"}
+
+    def run(mode):
+        out = subprocess.run([sys.executable, str(tmp_path / "driver.py"), mode], env=env,
+                             check=True, capture_output=True, text=True, timeout=120)
+        return json.loads(out.stdout.strip().splitlines()[-1])
+
+    first = run("fresh")
+    assert first["value"] == 4.0 and first["flushed"] is True and not first["had_marker"]
+    assert run("fresh") == {"flushed": False, "value": 4.0, "had_marker": True, "hits": 1}
+
+    st = eq.stat()
+    eq.write_text(TOY_EQUATIONS.format(add="10.0"))  # a different size and mtime
+    os.utime(eq, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+
+    stale = run("plain")  # what numba alone does: the caller's cache is still trusted
+    assert not stale["had_marker"]  # the edit changed the marker's name
+    assert stale["value"] == 4.0, "numba now tracks inlined sources; ensure_fresh may go"
+
+    eq.write_text(TOY_EQUATIONS.format(add="100.0"))
+    os.utime(eq, ns=(st.st_atime_ns, st.st_mtime_ns + 2 * 10**9))
+    fresh = run("fresh")
+    assert fresh["flushed"] is True and fresh["value"] == 202.0 and fresh["hits"] == 0
+    again = run("fresh")  # the marker is back: the recompiled code is loaded, not flushed
+    assert again == {"flushed": False, "value": 202.0, "had_marker": True, "hits": 1}
