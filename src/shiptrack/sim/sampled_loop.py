@@ -28,7 +28,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.integrate import solve_ivp
 
 from shiptrack.blocks import (
     ActuatorSet,
@@ -326,6 +325,8 @@ def simulate_sampled(
         law ``eta_used`` and ``theta``) are recorded per tick in
         ``result.signals``.
     """
+    from scipy.integrate import solve_ivp  # here: importing shiptrack does not import scipy
+
     start = time.perf_counter()
     opts = options or LoopOptions()
     plant = plant if isinstance(plant, Plant) else Plant.from_vessel(plant)
