@@ -209,3 +209,17 @@ def test_set_never_evaluates_python(capsys, tmp_path):
     code, _, err = run_cli(capsys, "run", "paper-fig1", "--set", f"controller.k2={expr}")
     assert code == 2 and "controller.k2" in err
     assert not marker.exists()
+
+
+def test_version_and_python_m_shiptrack():
+    import subprocess
+    import sys
+
+    import shiptrack
+
+    out = subprocess.run([sys.executable, "-m", "shiptrack", "--version"], capture_output=True,
+                         text=True)
+    assert out.returncode == 0 and out.stdout.strip() == f"shiptrack {shiptrack.__version__}"
+    out = subprocess.run([sys.executable, "-m", "shiptrack", "scenarios"], capture_output=True,
+                         text=True)
+    assert out.returncode == 0 and "paper-fig1" in out.stdout

@@ -26,6 +26,9 @@ def _build_parser() -> argparse.ArgumentParser:
         prog="shiptrack",
         description="Output-feedback tracking control of surface ships: simulate, plot, check.",
     )
+    from shiptrack import __version__
+
+    parser.add_argument("--version", action="version", version=f"shiptrack {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     run = sub.add_parser("run", help="simulate a scenario and write CSV, JSON and figures")
     run.add_argument("scenario", help="built-in name (see 'shiptrack scenarios') or a .toml path")
