@@ -134,13 +134,15 @@ def test_cache_module_and_cold_policy_import_no_numba(tmp_path):
     code = textwrap.dedent("""
         import sys
         from shiptrack.sim.compiled import cache, policy
-        assert "ensure_fresh" in dir(cache)
-        assert policy.compiled() is False
-        assert policy.compiled("sampled") is False
-        assert "numba" not in sys.modules, "numba was imported"
+        print(callable(cache.ensure_fresh), policy.compiled(), policy.compiled("sampled"),
+              "numba" in sys.modules)
     """)
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "empty")}
-    subprocess.run([sys.executable, "-c", code], check=True, env=env, timeout=60)
+    out = subprocess.run([sys.executable, "-c", code], check=True, env=env, timeout=60,
+                         capture_output=True, text=True)
+    # ensure_fresh exists; both engines read as not compiled (no marker in the empty
+    # cache dir); and answering that did not import numba.
+    assert out.stdout.split() == ["True", "False", "False", "False"]
 
 
 # -- the real thing: numba, an inlined shared kernel, a source edit ------------------

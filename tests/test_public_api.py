@@ -23,8 +23,14 @@ def test_name_imports_from_shiptrack(name):
 
 
 def test_every_name_in_all_resolves():
-    for name in shiptrack.__all__:
-        getattr(shiptrack, name)
+    missing = [name for name in shiptrack.__all__ if getattr(shiptrack, name, None) is None]
+    assert missing == []
+    assert len(set(shiptrack.__all__)) == len(shiptrack.__all__)  # no name listed twice
+    # Each is shiptrack's own object (defined in, or a module of, the package).
+    foreign = [n for n in shiptrack.__all__
+               if not (getattr(getattr(shiptrack, n), "__module__", None) or
+                       getattr(getattr(shiptrack, n), "__name__", "")).startswith("shiptrack")]
+    assert foreign == []
 
 
 def test_the_fast_alias_gives_the_same_module_objects():
@@ -35,6 +41,9 @@ def test_the_fast_alias_gives_the_same_module_objects():
     from shiptrack.sim.compiled import batch, kernels
 
     assert alias_kernels is kernels
+    # The alias leaves the module its own spec (the compile marker reads its origin).
+    assert kernels.__spec__.name == "shiptrack.sim.compiled.kernels"
+    assert kernels.__spec__.origin.endswith("kernels.py")
     assert simulate_batch is batch.simulate_batch
     assert importlib.import_module("shiptrack.fast.policy") is importlib.import_module(
         "shiptrack.sim.compiled.policy")

@@ -28,6 +28,9 @@ _TARGETS = {"api", "batch", "compile", "kernels", "params", "policy", "seeds"}
 class _AliasFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
     """Resolves ``shiptrack.fast.NAME`` to the module that now holds it."""
 
+    def __init__(self) -> None:
+        self._specs: dict[str, Any] = {}
+
     def find_spec(self, fullname: str, path: Any = None, target: Any = None):
         prefix, _, name = fullname.rpartition(".")
         if prefix == __name__ and name in _TARGETS:
@@ -37,10 +40,16 @@ class _AliasFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
     def create_module(self, spec):
         name = spec.name.rpartition(".")[2]
         target = "shiptrack.seeds" if name == "seeds" else f"shiptrack.sim.compiled.{name}"
-        return importlib.import_module(target)
+        module = importlib.import_module(target)
+        self._specs[module.__name__] = module.__spec__
+        return module
 
-    def exec_module(self, module) -> None:  # the target module is already executed
-        return None
+    def exec_module(self, module) -> None:
+        # The target is already executed.  The import system has just set its
+        # __spec__ to the alias's (no origin); give it back its own, which
+        # find_spec() and the compile marker read.
+        module.__spec__ = self._specs.pop(module.__name__, module.__spec__)
+
 
 
 if not any(isinstance(f, _AliasFinder) for f in sys.meta_path):
