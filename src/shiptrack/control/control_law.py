@@ -29,8 +29,8 @@ from shiptrack.model.dynamics import (
     mass_earth,
     matvec,
     rotation,
-    wrap_angle,
 )
+from shiptrack.world.reference import tracking_error
 
 __all__ = [
     "tracking_error",
@@ -47,17 +47,6 @@ __all__ = [
 ]
 
 Array = NDArray[np.float64]
-
-
-def tracking_error(eta: ArrayLike, eta_d: ArrayLike) -> Array:
-    """Tracking error ``e = eta - eta_d`` with the heading error wrapped to ``[-pi, pi)``.
-
-    The paper does not wrap ``e_3``; without it a 2 pi heading offset makes the
-    ship turn a full extra circle (erratum E9).
-    """
-    e = np.array(np.asarray(eta) - np.asarray(eta_d), dtype=np.result_type(eta, eta_d, float))
-    e[..., 2] = wrap_angle(e[..., 2])
-    return e
 
 
 def atan_error(x: ArrayLike) -> tuple[Array, Array]:

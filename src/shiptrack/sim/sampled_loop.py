@@ -45,6 +45,7 @@ from shiptrack.model.plant import Plant
 from shiptrack.model.vessel import Vessel
 from shiptrack.sim.result import Status
 from shiptrack.world.environment import Environment
+from shiptrack.world.reference import tracking_error
 from shiptrack.world.sensors import SensorSuite
 
 __all__ = ["LoopOptions", "SampledResult", "simulate_sampled", "SAMPLED_COLUMNS"]
@@ -404,8 +405,7 @@ def simulate_sampled(
         command = np.asarray(command, dtype=float)
         report = report_of(controller, cstate)
         eta_d = reference.evaluate(t)[0]
-        e = y[:3] - eta_d
-        e[2] = wrap_angle(e[2])
+        e = tracking_error(y[:3], eta_d)
         rec["t"].append(t)
         rec["eta"].append(y[:3].copy())
         rec["nu"].append(y[3:].copy())

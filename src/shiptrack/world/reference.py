@@ -13,7 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["Reference", "Sinusoid", "Line", "paper_reference"]
+from shiptrack.model.dynamics import wrap_angle
+
+__all__ = ["Reference", "Sinusoid", "Line", "paper_reference", "tracking_error"]
 
 Array = NDArray[np.float64]
 
@@ -135,3 +137,14 @@ def paper_reference() -> Sinusoid:
     return Sinusoid(
         amplitude=[10.0, 10.0, 0.5], omega=[0.3, 0.3, 0.3], phase=[0.0, np.pi / 2, 0.0]
     )
+
+
+def tracking_error(eta: ArrayLike, eta_d: ArrayLike) -> Array:
+    """Tracking error ``e = eta - eta_d`` with the heading error wrapped to ``[-pi, pi)``.
+
+    The paper does not wrap ``e_3``; without it a 2 pi heading offset makes the
+    ship turn a full extra circle (erratum E9).
+    """
+    e = np.array(np.asarray(eta) - np.asarray(eta_d), dtype=np.result_type(eta, eta_d, float))
+    e[..., 2] = wrap_angle(e[..., 2])
+    return e

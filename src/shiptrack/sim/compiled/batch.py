@@ -246,6 +246,8 @@ def simulate_batch(
         (:func:`shiptrack.sim.compiled.simulate_fast`, or the compiled sampled
         loop), bit for bit: the runs are independent.
     """
+    if store not in ("final", "grid"):
+        raise ValueError(f'store must be "final" or "grid", got {store!r}')
     sampled = [getattr(sc, "sampled", None) is not None for sc in scenarios]
     if any(sampled):
         if not all(sampled):
@@ -253,13 +255,9 @@ def simulate_batch(
             raise TypeError(f"scenario {first}: a batch is all sampled-data or all continuous "
                             "scenarios; this one is continuous and scenario "
                             f"{sampled.index(True)} is sampled")
-        if store not in ("final", "grid"):
-            raise ValueError(f'store must be "final" or "grid", got {store!r}')
         return simulate_sampled_batch(
             scenarios, store="summary" if store == "final" else "runs", threads=threads,
             t_stat=t_stat, chunk_size=chunk_size, progress=progress)
-    if store not in ("final", "grid"):
-        raise ValueError(f'store must be "final" or "grid", got {store!r}')
     if len(scenarios) == 0:
         raise ValueError("simulate_batch needs at least one scenario")
     for i, sc in enumerate(scenarios):
@@ -341,51 +339,43 @@ def monte_carlo(
     return out
 
 
-#: The scenario keys of the sampled loop's random blocks, reseeded per run by
-#: :func:`monte_carlo`.
-SAMPLED_SEED_KEYS = ("gnss.seed", "compass.seed", "gyro.seed", "current.seed", "wind.seed",
-                     "waves.seed", "disturbance.seed")
-
-
-def _reseed(block, seed: int):
-    if block is None or not hasattr(block, "seed"):
-        return block, False
-    return dataclasses.replace(block, seed=int(seed)), True
+#: The scenario key of each random block of the sampled loop, and where the block sits
+#: in the loop's set-up (``scenario.sampled``); :func:`monte_carlo` reseeds them per run.
+_SEEDED_BLOCKS = {
+    "gnss.seed": ("sensors", "gnss"), "compass.seed": ("sensors", "compass"),
+    "gyro.seed": ("sensors", "gyro"), "current.seed": ("environment", "current"),
+    "wind.seed": ("environment", "wind"), "waves.seed": ("environment", "waves"),
+    "disturbance.seed": ("environment", "random_force"),
+}
+SAMPLED_SEED_KEYS = tuple(_SEEDED_BLOCKS)
 
 
 def _monte_carlo_sampled(
     base: Problem, n: int, seed: int, position_spread: float, heading_spread: float
 ) -> list[Problem]:
-    keyed = derive_key_seeds(seed, n, SAMPLED_SEED_KEYS)
-    spread = np.array([position_spread, position_spread, heading_spread], dtype=float)
     s = base.sampled
-    sens, env = s.sensors, s.environment
+    # The blocks this base has that take a seed (a constant current, say, has none).
+    present = {key: where for key, where in _SEEDED_BLOCKS.items()
+               if hasattr(getattr(getattr(s, where[0]), where[1]), "seed")}
+    keyed = derive_key_seeds(seed, n, tuple(present))
+    spread = np.array([position_spread, position_spread, heading_spread], dtype=float)
     out = []
     for i in range(n):
-        seeds = {k: int(v[i]) for k, v in keyed.items()}
-        used: dict[str, int] = {}
-
-        def re(block, key, seeds=seeds, used=used):
-            new, changed = _reseed(block, seeds[key])
-            if changed:
-                used[key] = seeds[key]
-            return new
-
-        new_sens = dataclasses.replace(
-            sens, gnss=re(sens.gnss, "gnss.seed"), compass=re(sens.compass, "compass.seed"),
-            gyro=re(sens.gyro, "gyro.seed"))
-        new_env = dataclasses.replace(
-            env, current=re(env.current, "current.seed"), wind=re(env.wind, "wind.seed"),
-            waves=re(env.waves, "waves.seed"),
-            random_force=re(env.random_force, "disturbance.seed"))
+        seeds = {key: int(keyed[key][i]) for key in present}
+        parts: dict[str, dict] = {"sensors": {}, "environment": {}}
+        for key, (part, name) in present.items():
+            block = getattr(getattr(s, part), name)
+            parts[part][name] = dataclasses.replace(block, seed=seeds[key])
+        new_env = dataclasses.replace(s.environment, **parts["environment"])
+        sampled = dataclasses.replace(
+            s, sensors=dataclasses.replace(s.sensors, **parts["sensors"]), environment=new_env)
         rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(i, 1))))
         eta0 = np.asarray(base.eta0, dtype=float) + rng.uniform(-1.0, 1.0, 3) * spread
-        changes: dict = dict(sampled=dataclasses.replace(s, sensors=new_sens, environment=new_env),
-                             eta0=eta0)
+        changes: dict = dict(sampled=sampled, eta0=eta0)
         if new_env.random_force is not None:
             changes["disturbance"] = new_env.random_force
         config = getattr(base, "config", None)
         if isinstance(config, dict):
-            changes["config"] = {**config, **used, "initial.eta": eta0.tolist()}
+            changes["config"] = {**config, **seeds, "initial.eta": eta0.tolist()}
         out.append(dataclasses.replace(base, **changes))
     return out

@@ -58,6 +58,7 @@ from shiptrack.world.sensors import Compass, Gnss, SensorRealisation, SensorSuit
 
 __all__ = [
     "covers",
+    "uncovered_run",
     "unsupported_problem",
     "is_compiled",
     "warm_up",
@@ -135,11 +136,8 @@ def unsupported_problem(problem: Any) -> str | None:
     if missing:
         return (f"scenario.sampled is not a sampled-loop set-up ({type(setup).__name__} has "
                 f"no {', '.join(missing)})")
-    why = covers(setup.controller, setup.plant, setup.sensors, setup.actuators,
-                 setup.environment)
-    if why is None and type(problem.reference) not in (Sinusoid, Line):
-        why = ("the compiled loop supports Sinusoid and Line references, got "
-               f"{type(problem.reference).__name__}")
+    why = uncovered_run(setup.controller, setup.plant, setup.sensors, setup.actuators,
+                        setup.environment, problem.reference)
     if why is None and setup.options.method not in METHODS:
         why = (f"simulation.method = {setup.options.method!r} is an implicit solve_ivp method of "
                f"the readable loop; the compiled loop integrates with {', '.join(METHODS)}")
@@ -180,6 +178,20 @@ def tableau(method: str) -> tuple[Array, Array, Array, Array, Array, int, bool]:
     if method not in _TABLEAUX:
         raise ValueError(f"the compiled loop integrates with {METHODS}, got {method!r}")
     return _TABLEAUX[method]
+
+
+def uncovered_run(
+    controller: Any, plant: Any, sensors: Any = None, actuators: Any = None,
+    environment: Any = None, reference: Any = None, observer: Any = None,
+) -> str | None:
+    """:func:`covers`, plus the recorded ``reference`` (Sinusoid or Line) and no observer."""
+    reason = covers(controller, plant, sensors, actuators, environment)
+    if reason is None and observer is not None:
+        reason = f"an observer ({type(observer).__name__}) runs on the readable loop only"
+    if reason is None and reference is not None and type(reference) not in (Sinusoid, Line):
+        reason = ("the recorded reference must be a Sinusoid or Line, got "
+                  f"{type(reference).__name__}")
+    return reason
 
 
 def covers(
@@ -362,12 +374,8 @@ def pack_run(
     ``method`` and the blocks (for the result's stats).
     """
     k = _kernels()
-    reason = covers(controller, plant, sensors, actuators, environment)
-    if reason is None and observer is not None:
-        reason = f"an observer ({type(observer).__name__}) runs on the readable loop only"
-    if reason is None and reference is not None and type(reference) not in (Sinusoid, Line):
-        reason = ("the recorded reference must be a Sinusoid or Line, got "
-                  f"{type(reference).__name__}")
+    reason = uncovered_run(controller, plant, sensors, actuators, environment, reference,
+                           observer)
     if reason is not None:
         raise TypeError(f"the compiled sampled loop does not cover this run: {reason}")
     reference = controller.reference if reference is None else reference
@@ -481,7 +489,10 @@ def run_packed(batch: dict[str, Any], parallel: bool = True, rows: slice | None 
     args = (*(batch[n][sel] for n in names), A, B, C, E5, E3, batch["out"][sel],
             batch["info"][sel], batch["finfo"][sel])
     if parallel:
-        k.run_batch(*args)
+        import numba
+
+        with numba.parallel_chunksize(1):  # one run per thread at a time: runs differ in cost
+            k.run_batch(*args)
     else:
         for r in range(args[0].shape[0]):
             k.run_one(r, *args)

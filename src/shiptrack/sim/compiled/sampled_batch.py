@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from shiptrack.sim.compiled.sampled import pack_run, run_packed, stack_runs, unpack_result
+from shiptrack.sim.compiled.sampled import simulate_sampled_many
 from shiptrack.sim.result import Status
 from shiptrack.sim.sampled_loop import SampledResult
 
@@ -128,6 +128,14 @@ def _summarise(res: SampledResult, t_stat: float) -> tuple:
             int(res.stats["n_clipped"]), int(res.stats["nfev"]))
 
 
+def _run(problem: Any) -> dict[str, Any]:
+    """The keyword arguments of one compiled run of ``problem``'s sampled blocks."""
+    s = problem.sampled
+    return dict(controller=s.controller, plant=s.plant, eta0=problem.eta0, nu0=problem.nu0,
+                sensors=s.sensors, actuators=s.actuators, environment=s.environment,
+                options=s.options, reference=problem.reference)
+
+
 class _Interrupt:
     """Holds a SIGINT until the running chunk ends (main thread only; else a no-op)."""
 
@@ -214,19 +222,8 @@ def simulate_sampled_batch(
         with _Interrupt() as stop:
             for lo in range(0, n, size):
                 chunk = range(lo, min(lo + size, n))
-                packs = []
-                for i in chunk:
-                    s = problems[i].sampled
-                    packs.append(pack_run(
-                        s.controller, s.plant, problems[i].eta0, problems[i].nu0,
-                        sensors=s.sensors, actuators=s.actuators, environment=s.environment,
-                        options=s.options, reference=problems[i].reference))
-                batch = stack_runs(packs)
-                with numba.parallel_chunksize(1):
-                    run_packed(batch, parallel=True)
-                wall = time.perf_counter() - start
-                for r, i in enumerate(chunk):
-                    res = unpack_result(batch, r, packs[r], wall_time=wall)
+                results = simulate_sampled_many([_run(problems[i]) for i in chunk])
+                for i, res in zip(chunk, results, strict=True):
                     (code[i], t_end[i], rms[i], peak[i], final[i], cmd[i], tsat[i],
                      clipped[i], nfev[i]) = _summarise(res, t_stat)
                     if runs is not None:
