@@ -24,30 +24,34 @@ from pathlib import Path
 
 from shiptrack.io.scenario import load_scenario
 from shiptrack.io.tuned import FORMAT, fingerprint
-from shiptrack.studies.tune import TuneOptions, stored_entry, tune
+from shiptrack.studies.tune import TuneOptions, stored_entry, tune, write_stored_markdown
 
 OUT = Path(__file__).resolve().parents[1] / "src" / "shiptrack" / "tuned"
+DOC = Path(__file__).resolve().parents[1] / "docs" / "tuning.md"  # its stored-gains tables
 _SAMPLED = ("atan-output", "pd-fullstate", "pid-fullstate", "backstepping-fullstate",
             "passive-pd", "ekf-pd", "passive-backstepping", "highgain-pd")
 _CONTINUOUS = ("atan-output", "pd-fullstate", "pid-fullstate", "backstepping-fullstate")
 #: (controllers, options) per built-in scenario.  The sampled scenarios run on the
 #: compiled engine (about 0.1-0.2 s a run); paper-fig1 is deterministic (one run per
-#: point).  paper-fig2's full-state baselines run on the readable continuous loop, about
-#: 10 s of CPU a run with its 0.1 s held random force (some 300 s per controller even
-#: at 2 seeds, a grid of 4 and 1 refinement step): only atan-output (the compiled
-#: continuous engine) is stored there, and its baselines keep the rule
-#: (compare's default falls back to "bandwidth" where no gains are stored).
+#: point, about 1 s), so it affords 32 Sobol points and 3 refinement passes: its
+#: peak-force budget is a constraint, and its coupled axes (the 0.5 rad initial heading
+#: error turns surge and yaw demands into sway force) need points off the rule's ratios.
+#: paper-fig2's full-state baselines run on the readable continuous loop, about 10 s of
+#: CPU a run with its 0.1 s held random force: 2 seeds, a grid of 4, 8 Sobol points and
+#: one refinement step (some 8 minutes per controller).
 PLAN = {
     "realistic-monohull": (_SAMPLED, TuneOptions(4, 8, 6, 4)),
     "realistic-cybership2": (_SAMPLED, TuneOptions(4, 8, 6, 4)),
-    "paper-fig1": (_CONTINUOUS, TuneOptions(1, 1, 6, 4)),
-    "paper-fig2": (("atan-output",), TuneOptions(2, 2, 4, 1)),
+    "paper-fig1": (_CONTINUOUS, TuneOptions(1, 1, 6, 6, passes=3, samples=32)),
+    "paper-fig2": (_CONTINUOUS, TuneOptions(2, 2, 4, 1, samples=8)),
 }
 
 #: NMPC in the reduced form of docs/tuning.md (one factor on nmpc.error_scale, 1 tuning
-#: seed over a 100 s horizon, a grid of 3, no refinement, 2 held-out seeds of 200 s):
-#: about 7 minutes of CPU on the readable loop, realistic-monohull only.
-NMPC_PLAN = {"realistic-monohull": (("nmpc-fullstate",), TuneOptions(1, 2, 3, 0, 100.0))}
+#: seed over a 100 s horizon, a grid of 3, no Sobol points, no refinement, 2 held-out
+#: seeds of 200 s): about 7 minutes of CPU per row on the readable loop,
+#: realistic-monohull only.
+NMPC_PLAN = {"realistic-monohull": (("nmpc-fullstate", "ekf-nmpc"),
+                                    TuneOptions(1, 2, 3, 0, 100.0, samples=0))}
 
 
 def _write(name: str, entries: dict) -> Path:
@@ -61,7 +65,9 @@ def _write(name: str, entries: dict) -> Path:
             "generated_by": "scripts/tune_builtins.py",
             "controllers": dict(sorted(controllers.items()))}
     OUT.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=1) + "\n")
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(data, indent=1) + "\n")
+    tmp.replace(path)  # atomic: an interrupted regeneration leaves the old file whole
     return path
 
 
@@ -85,6 +91,7 @@ def main() -> None:
             d = tune(name, n, {}, None, opt)
             entry = _json_safe(stored_entry(d))
             path = _write(name, {n: entry})
+            write_stored_markdown(DOC)
             print(f"{name:22s} {n:24s} {json.dumps(d['gains'])} held-out cost "
                   f"{d['held_out']['tuned']['cost']['mean']:.4g} vs rule "
                   f"{d['held_out']['rule']['cost']['mean']:.4g}: {d['verdict']} "

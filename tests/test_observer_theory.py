@@ -299,7 +299,8 @@ def test_ekf_surge_velocity_error_with_current_and_wind():
 
 
 def test_scenario_gains_are_used_and_refused_naming_their_key():
-    base = {"controller.type": "pd", "observer.type": "passive"}
+    # Without the wave filter (on by default in waves: tests/test_observer_rule.py).
+    base = {"controller.type": "pd", "observer.type": "passive", "observer.wave_filter": False}
     sc = shiptrack.load_scenario("realistic-monohull", base)
     rule = sc.sampled.observer
     mine = shiptrack.load_scenario("realistic-monohull", {

@@ -231,3 +231,51 @@ def test_the_fingerprint_counts_the_problem_not_the_controller_or_new_default_ke
     assert tuned.fingerprint({k: v for k, v in cfg.items() if k != at_default}) == fp
     assert tuned.fingerprint({**cfg, "gnss.noise_std": 0.25}) != fp
     assert tuned.fingerprint({**cfg, "actuators.limit": [1e5, 5e4, 6.4e5]}) != fp
+
+
+def test_over_budget_and_the_objective_rank_feasible_points_first():
+    budget = (10.0, 20.0, math.inf)
+    inside = {"status": "ok", "peak_tau_u_N": 10.0, "peak_tau_v_N": 5.0, "peak_tau_r_N_m": 1e9}
+    over = {**inside, "peak_tau_v_N": 30.0}
+    assert tu.over_budget([inside], budget) == 0.0
+    assert tu.over_budget([inside, over], budget) == pytest.approx(0.5)
+    assert tu.over_budget([{**inside, "status": "diverged"}], budget) == math.inf
+    cheap_but_over = {"cost": {"mean": 0.1}, "over_budget": 0.5}
+    dear_but_inside = {"cost": {"mean": 50.0}, "over_budget": 0.0}
+    barely = {"cost": {"mean": 51.0}, "over_budget": tu.BUDGET_TOLERANCE / 2}
+    ranked = sorted([cheap_but_over, dear_but_inside, barely], key=tu.objective)
+    assert ranked == [dear_but_inside, barely, cheap_but_over]
+    # Among infeasible points, the smaller excess first.
+    assert tu.objective({"cost": {"mean": 9.0}, "over_budget": 0.1}) < tu.objective(
+        {"cost": {"mean": 0.0}, "over_budget": 0.2})
+
+
+@pytest.mark.parametrize("ctrl", ["pd-fullstate", "pid-fullstate", "backstepping-fullstate"])
+def test_paper_fig1_stored_baselines_track_inside_atan_outputs_peak_force(ctrl):
+    """Issue 18's done-when: on paper-fig1 every full-state baseline, tuned under the
+    peak-force budget atan-output spends, tracks to under 0.1 m RMS in x and y.
+
+    Checked by fresh runs, not by the stored numbers: atan-output's whole-run peak per
+    axis (the scenario as given), then the stored gains' run."""
+    from shiptrack.sim.engine import simulate
+    from shiptrack.sim.metrics import evaluate
+    from shiptrack.studies.compare import CONTROLLERS
+
+    cols = ("peak_tau_u_N", "peak_tau_v_N", "peak_tau_r_N_m")
+    budget = np.array([evaluate(simulate(load_scenario("paper-fig1")))[c] for c in cols])
+    e = tuned.stored("paper-fig1")["controllers"][ctrl]
+    assert e["cost"]["budget_is_constraint"] is True and e["within_budget"] is True
+    assert np.allclose(e["cost"]["force_budget"], budget, rtol=1e-9)
+    over = {k: v for k, v in CONTROLLERS[ctrl].overrides.items() if k != "controller.tuning"}
+    m = evaluate(simulate(load_scenario("paper-fig1", {**over, "controller.tuning": "tuned"})))
+    peaks = np.array([m[c] for c in cols])
+    assert np.all(peaks <= budget * (1 + tu.BUDGET_TOLERANCE)), (peaks / budget).tolist()
+    assert m["rms_e_x_m"] < 0.1 and m["rms_e_y_m"] < 0.1
+
+
+def test_tuning_doc_holds_the_generated_stored_gains_tables():
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "tuning.md").read_text()
+    assert tu.stored_markdown() in text, (
+        "regenerate: shiptrack.studies.tune.write_stored_markdown('docs/tuning.md')")

@@ -209,6 +209,10 @@ def _build_parser() -> argparse.ArgumentParser:
                      help="values of the coarse grid's bandwidth factor (default 6)")
     tun.add_argument("--refine", type=int, default=4, metavar="N",
                      help="cost evaluations per parameter in the refinement (default 4)")
+    tun.add_argument("--passes", type=int, default=1, metavar="N",
+                     help="sweeps of the refinement over every parameter (default 1)")
+    tun.add_argument("--samples", type=int, default=16, metavar="N",
+                     help="scrambled Sobol points around the rule after the grid (default 16)")
     tun.add_argument("--t-final", type=float, default=None, metavar="S",
                      help="a shorter horizon for the tuning runs (s; NMPC)")
     tun.add_argument("--no-figures", action="store_true", help="skip the PNG figure")

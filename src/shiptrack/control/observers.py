@@ -41,6 +41,7 @@ __all__ = [
     "ExtendedKalmanFilter",
     "HighGainObserver",
     "passive_gains",
+    "passive_least_bandwidth",
     "check_passive_gains",
     "passive_loop_polynomials",
     "passive_spr_margin",
@@ -246,6 +247,52 @@ def check_passive_gains(K2: ArrayLike, K3: ArrayLike, K4: ArrayLike, T_b: ArrayL
                  f"lim w^2 Re H(jw)/K4 = {tail:.3g}")
 
 
+def _placement(m: Array, delta: Array, c: Array, w: Array, zeta: float
+               ) -> tuple[Array, Array, Array, Array]:
+    """Step 1 of :func:`passive_gains`: ``K2, K3, K4`` by pole placement, and where they
+    break ``K2, K3, K4 > 0`` or ``K3/K4 > c``."""
+    p2, p1, p0 = (2 * zeta + 1) * w, (2 * zeta + 1) * w**2, w**3
+    K2 = p2 - c - delta
+    K4 = m * (p1 - K2 * c - K2 * delta - c * delta)
+    K3 = m * (p0 - K2 * c * delta) - K4 * c
+    bad = (K2 <= 0) | (K3 <= 0) | (K4 <= 0) | (K3 / np.where(K4 > 0, K4, 1.0) <= c)
+    return K2, K3, K4, bad
+
+
+def passive_least_bandwidth(vessel: Vessel, zeta: float = 1.0, T_b: ArrayLike = 1000.0, *,
+                            wave_frequency: float | None = None,
+                            margin: float = 1.05) -> Array:
+    """The least bandwidth per axis (rad/s) that :func:`passive_gains` accepts, times
+    ``margin``.
+
+    Per axis, bisection (50 halvings of ``log w`` between 1e-6 and 1e3 rad/s) on
+    whether :func:`passive_gains` (with the same ``zeta``, ``T_b`` and wave filter)
+    refuses that axis, the other axes held at 1e3 rad/s (accepted on every library
+    vessel).  Below it the pole placement's ``K2, K3, K4 > 0``, ``K3/K4 > 1/T_b`` or
+    the orderings and strict positive realness fail; the acceptance is taken to be
+    monotone in ``w`` above it (the characteristic polynomial's coefficients grow as
+    ``w``, ``w^2``, ``w^3``).  The bandwidth rule
+    (:func:`shiptrack.io.realistic.observer_block`) raises a noise-rule bandwidth below
+    it to it.
+    """
+    high = 1e3
+    lo, hi = np.full(3, math.log(1e-6)), np.full(3, math.log(high))
+    for axis in range(3):
+        for _ in range(50):
+            mid = 0.5 * (lo[axis] + hi[axis])
+            w = np.full(3, high)
+            w[axis] = math.exp(mid)
+            try:
+                passive_gains(vessel, w, zeta, T_b, wave_frequency=wave_frequency)
+                bad = False
+            except PassiveGainError as exc:
+                bad = exc.axis == axis
+                if not bad:
+                    raise
+            lo[axis], hi[axis] = (mid, hi[axis]) if bad else (lo[axis], mid)
+    return margin * np.exp(hi)
+
+
 def passive_gains(vessel: Vessel, omega: ArrayLike, zeta: float = 1.0,
                   T_b: ArrayLike = 1000.0, *, wave_frequency: float | None = None,
                   wave_damping: float = 0.1, notch_damping: float = 1.0) -> dict[str, Array]:
@@ -281,11 +328,7 @@ def passive_gains(vessel: Vessel, omega: ArrayLike, zeta: float = 1.0,
         raise ValueError(f"zeta must be > 0, got {zeta!r}")
     m, d = np.diag(vessel.M), np.diag(vessel.D)
     c, delta = 1.0 / T, d / m
-    p2, p1, p0 = (2 * zeta + 1) * w, (2 * zeta + 1) * w**2, w**3
-    K2 = p2 - c - delta
-    K4 = m * (p1 - K2 * c - K2 * delta - c * delta)
-    K3 = m * (p0 - K2 * c * delta) - K4 * c
-    bad = (K2 <= 0) | (K3 <= 0) | (K4 <= 0) | (K3 / np.where(K4 > 0, K4, 1.0) <= c)
+    K2, K3, K4, bad = _placement(m, delta, c, w, zeta)
     if np.any(bad):
         i = int(np.flatnonzero(bad)[0])
         raise PassiveGainError(

@@ -18,8 +18,10 @@ caps of :func:`bandwidth_caps`, which honour the constraints by construction --
 the force budget applied to the law's own gains (a pose step and a velocity
 error), the thrusters' rate limit, their first-order lag and the one-tick sample
 delay (each of the last two may cost a stated phase at the law's crossover,
-:data:`LAG_PHASE` and :data:`DELAY_PHASE`) -- and observers run at
-:data:`OBSERVER_FACTOR` times the controller's bandwidth.
+:data:`LAG_PHASE` and :data:`DELAY_PHASE`).  The observers' bandwidth follows the
+measurement noise (:func:`observer_bandwidth`): the steady-state Kalman filter of a
+double integrator per axis, between once and :data:`OBSERVER_FACTOR` times the
+controller's bandwidth, and :data:`OBSERVER_FACTOR` times it with noise-free sensors.
 ``docs/baselines.md`` states the numbers for each built-in vessel;
 ``tests/test_tuning.py`` checks every cap and pole, ``tests/test_rule_stability.py``
 the loops with lag and delay.
@@ -56,7 +58,10 @@ __all__ = [
     "BANDWIDTH_CAP",
     "LIMIT_FRACTION",
     "OBSERVER_FACTOR",
+    "OBSERVER_FACTOR_MIN",
+    "UNKNOWN_ACCEL_FRACTION",
     "observer_bandwidth",
+    "unknown_acceleration",
     "defaults_markdown",
     "TABLE_PERIOD",
 ]
@@ -78,8 +83,16 @@ LAG_PHASE = math.radians(20.0)
 DELAY_PHASE = math.radians(10.0)
 #: The laws :func:`default_bandwidth` knows.
 BANDWIDTH_LAWS = ("pd", "pid", "backstepping")
-#: Observer bandwidth over controller bandwidth (the usual 3-10 times separation).
+#: Largest observer bandwidth over controller bandwidth (the usual 3-10 times
+#: separation), and the observers' bandwidth with noise-free sensors.
 OBSERVER_FACTOR = 5.0
+#: Least observer bandwidth over controller bandwidth under the noise rule (an observer
+#: no slower than the loop it feeds).
+OBSERVER_FACTOR_MIN = 1.0
+#: Share of the thrusters' authority per axis (``limit / M_ii``) taken as the
+#: acceleration the observer does not know (model error, the unmodelled environment),
+#: the process noise of :func:`observer_bandwidth`.
+UNKNOWN_ACCEL_FRACTION = 0.1
 #: ``Lam = ratio * omega_b`` in the backstepping rule.
 BACKSTEPPING_LAMBDA_RATIO = 0.5
 #: ``k2`` searched by :func:`atan_k2_for_bandwidth`: from -1.5 (the least gain at
@@ -385,9 +398,54 @@ def default_bandwidth(
     return np.min(np.stack(list(caps.values())), axis=0)
 
 
-def observer_bandwidth(omega_b: ArrayLike) -> Array:
-    """The observers' default bandwidth: :data:`OBSERVER_FACTOR` times the controller's."""
-    return OBSERVER_FACTOR * _axes(omega_b, "omega_b")
+def observer_bandwidth(omega_b: ArrayLike, noise_std: ArrayLike | None = None,
+                       accel_std: ArrayLike | None = None) -> Array:
+    """The observers' default bandwidth per axis, rad/s, tied to the measurement noise.
+
+    Per axis, the natural frequency of the steady-state Kalman filter of a double
+    integrator: position ``p'' = w`` with an unknown acceleration of std ``a`` held
+    over each sample period ``h`` (spectral density ``q = a^2 h``), measured as ``p +
+    v`` with noise std ``sigma`` per sample (density ``r = sigma^2 h``).  Its error
+    poles solve ``s^2 + sqrt(2) omega s + omega^2`` with ``omega = (q / r)^(1/4) =
+    sqrt(a / sigma)`` (the period cancels; the continuous form of Kalata's tracking
+    index, Kalata 1984; Simon 2006, *Optimal State Estimation*, sec. 8.2), clipped
+    to between :data:`OBSERVER_FACTOR_MIN` and :data:`OBSERVER_FACTOR` times the
+    controller's ``omega_b``.  Noise-free sensors (or no ``noise_std``):
+    :data:`OBSERVER_FACTOR` times ``omega_b``.
+
+    Parameters
+    ----------
+    omega_b : float or (3,) array_like
+        The controller's bandwidth per axis, rad/s.
+    noise_std : (3,) array_like, optional
+        Measurement noise std per axis (m, m, rad); 0 on an axis: noise-free.
+    accel_std : (3,) array_like, optional
+        The unknown acceleration's std per axis (m/s^2, m/s^2, rad/s^2;
+        :func:`unknown_acceleration`); ``inf``: unbounded (the upper clip).
+    """
+    w = _axes(omega_b, "omega_b")
+    high = OBSERVER_FACTOR * w
+    if noise_std is None:
+        return high
+    sigma = np.broadcast_to(np.asarray(noise_std, dtype=float), (3,))
+    a = np.broadcast_to(np.asarray(np.inf if accel_std is None else accel_std,
+                                   dtype=float), (3,))
+    if np.any(~(sigma >= 0)) or np.any(~(a > 0)):
+        raise ValueError(f"noise_std must be >= 0 and accel_std > 0 per axis, got "
+                         f"{sigma.tolist()!r}, {a.tolist()!r}")
+    with np.errstate(divide="ignore", invalid="ignore"):
+        kalman = np.where(sigma > 0, np.sqrt(a / np.where(sigma > 0, sigma, 1.0)), np.inf)
+    return np.clip(kalman, OBSERVER_FACTOR_MIN * w, high)
+
+
+def unknown_acceleration(vessel: Vessel, limits: ArrayLike | None) -> Array:
+    """The noise rule's unknown acceleration per axis: :data:`UNKNOWN_ACCEL_FRACTION`
+    of the thrusters' authority ``limit_i / M_ii`` (m/s^2, m/s^2, rad/s^2; ``inf``
+    where the axis has no finite limit)."""
+    if limits is None:
+        return np.full(3, np.inf)
+    lim = np.broadcast_to(np.asarray(limits, dtype=float), (3,))
+    return UNKNOWN_ACCEL_FRACTION * np.abs(lim) / np.diag(np.asarray(vessel.M, dtype=float))
 
 
 #: The sample period the defaults table of ``docs/baselines.md`` assumes (10 Hz, s).
@@ -412,7 +470,8 @@ def defaults_markdown() -> str:
              "| omega_b PD, backstepping (rad/s) | omega_b PID (rad/s) "
              "| PD kp (1/s^2); kd (1/s) | PID kp; kd; ki (1/s^3) "
              "| backstepping lam (1/s); kp; kd | atan k2 (tuned) "
-             "| observer bandwidth (rad/s) |", "|---|---|---|---|---|---|---|---|---|"]
+             "| observer bandwidth, noise-free sensors (rad/s) |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for name in vessel_library.available():
         record = vessel_library.load(name)
         vessel = record.vessel()

@@ -28,6 +28,7 @@ from shiptrack.control.observers import (
     PassiveGainError,
     PassiveObserver,
     ekf_process_std,
+    passive_least_bandwidth,
 )
 from shiptrack.control.sampled import SampledController
 from shiptrack.io import plugin_blocks
@@ -261,25 +262,41 @@ def observer_block(cfg: dict[str, Any], omega_b: np.ndarray, nominal: Vessel,
                    period: float, reference: Reference | None = None) -> Any:
     """The observer of ``observer.type`` (None for ``"none"``), gains from its bandwidth.
 
-    ``observer.bandwidth`` (0 on an axis: ``tuning.OBSERVER_FACTOR`` times
-    ``omega_b`` there).  The EKF assumes the scenario's sensor noise std with
-    floors :data:`EKF_POSITION_STD_FLOOR`, :data:`EKF_HEADING_STD_FLOOR`; the
+    ``observer.bandwidth`` (0 on an axis: the noise rule of
+    :func:`shiptrack.control.tuning.observer_bandwidth` there, from the GNSS and
+    compass noise std and ``actuators.limit``; the passive observer's raised to
+    :func:`~shiptrack.control.observers.passive_least_bandwidth`).  The EKF assumes the
+    scenario's sensor noise std with floors :data:`EKF_POSITION_STD_FLOOR`,
+    :data:`EKF_HEADING_STD_FLOOR`; the
     passive observer's wave filter is tuned to ``2 pi / waves.tp``, and its gains
     are ``observer.k2``, ``observer.k3``, ``observer.k4`` where > 0
     (:func:`passive_observer`; refused for another observer).  A plugin observer
     is built from its ``observer.params`` (:func:`shiptrack.io.plugin_blocks.build_block`).
     """
     kind = cfg["observer.type"]
+    if cfg["observer.wave_filter"] is None:  # unset: on for the passive observer in waves
+        cfg["observer.wave_filter"] = kind == "passive" and float(cfg["waves.hs"]) > 0
     if kind == "none":
         return None
     if plugin_blocks.is_plugin("observer", kind):
         for key in ("observer.k2", "observer.k3", "observer.k4", "observer.wave_filter"):
-            if np.any(np.asarray(cfg[key]) != KEYS_DEFAULT[key]):
+            default = False if key == "observer.wave_filter" else KEYS_DEFAULT[key]
+            if np.any(np.asarray(cfg[key]) != default):
                 raise ScenarioError(key, f'is the built-in passive observer\'s; plugin '
                                     f'observer.type = "{kind}" takes [observer.params]')
         return plugin_blocks.build_block(cfg, "observer", nominal, reference, period)
     given = np.asarray(cfg["observer.bandwidth"], dtype=float)
-    omega_o = np.where(given > 0, given, tuning.observer_bandwidth(omega_b))
+    noise = (float(cfg["gnss.noise_std"]), float(cfg["gnss.noise_std"]),
+             float(cfg["compass.noise_std"]))
+    rule = tuning.observer_bandwidth(omega_b, noise, tuning.unknown_acceleration(
+        nominal, cfg["actuators.limit"]))
+    if kind == "passive" and np.any(given <= 0):  # its gains need a bandwidth above the
+        wave = (2 * np.pi / float(cfg["waves.tp"]) if cfg["observer.wave_filter"]  # damping
+                else None)
+        rule = np.maximum(rule, passive_least_bandwidth(
+            nominal, float(cfg["controller.damping"]), PASSIVE_BIAS_TIME,
+            wave_frequency=wave))
+    omega_o = np.where(given > 0, given, rule)
     cfg["observer.bandwidth"] = omega_o.tolist()
     if cfg["observer.wave_filter"] and kind != "passive":
         raise ScenarioError("observer.wave_filter", 'the wave filter is part of observer.type '

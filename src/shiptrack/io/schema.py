@@ -421,10 +421,14 @@ KEYS: dict[str, Key] = {
            "QP solver of each SQP iteration (both bundled with CasADi).",
            choices=NMPC_QP_SOLVERS),
         _s("observer.bandwidth", "vec3s", 0.0, "rad/s",
-           "Observer bandwidth per axis; 0 on an axis: 5 times controller.bandwidth there.",
+           "Observer bandwidth per axis; 0 on an axis: the noise rule there (the steady-state "
+           "Kalman filter of a double integrator: sqrt(a / sigma) for the GNSS or compass noise "
+           "std sigma and a tenth of the thrusters' authority a, between 1 and 5 times "
+           "controller.bandwidth; 5 times it with noise-free sensors).",
            low=0.0, high=1000.0),
-        _s("observer.wave_filter", "bool", False, "",
-           'Wave filter of observer.type = "passive", tuned to 2 pi / waves.tp.'),
+        _s("observer.wave_filter", "bool", None, "",
+           'Wave filter of observer.type = "passive", tuned to 2 pi / waves.tp; unset: on '
+           "for the passive observer when waves.hs > 0, off otherwise."),
         *[_s(f"observer.{gain}", "vec3s", 0.0, unit,
              f'Gain {gain.upper()} of observer.type = "passive" per axis ({what}); 0 on an '
              "axis: the bandwidth rule's. Refused where the gains break Fossen and Strand's "

@@ -24,7 +24,8 @@ The free parameters (:func:`free_parameters`; ``docs/tuning.md``):
 The search: the rule's point; a coarse grid (one common factor on the rule's
 bandwidth, :data:`GRID_FACTORS`, times :data:`OBSERVER_GRID` for an observer) run by
 :func:`shiptrack.sweep.run` into ``DIR/sweeps/`` (in process without ``DIR``);
-then a bounded refinement, one coordinate at a time
+``samples`` scrambled Sobol points of the box around the rule (:func:`_samples`,
+seeded, so a rerun gives the same points); then a bounded refinement, one coordinate at a time
 (:func:`scipy.optimize.minimize_scalar`, ``method="bounded"``) around the best
 point; the minimum of the mean tuning cost over every evaluation is the tuned
 point.  The tuned and the rule's gains then run on the held-out seeds
@@ -33,7 +34,13 @@ point.  The tuned and the rule's gains then run on the held-out seeds
 Force budget.  ``actuators.limit`` where finite (the sampled loop); in the
 continuous loop (no thrusters) the whole-run peak force per axis of
 ``atan-output`` on the scenario as given (its own ``k2``), so that a baseline is
-tuned under the force the paper's law spends.
+tuned under the force the paper's law spends.  There the budget is a constraint, not
+only a cost term: a point whose whole-run peak force exceeds it on any axis in any
+tuning run (by more than :data:`BUDGET_TOLERANCE`) is infeasible, ranked after every
+feasible point by its excess (:func:`objective`), and never chosen while a feasible point
+exists.  In the sampled loop the thrusters' saturation holds the applied force to
+``actuators.limit`` by construction, and the budget stays a cost term (the time at the
+limits).
 """
 
 from __future__ import annotations
@@ -55,7 +62,8 @@ from shiptrack.studies import design as _d
 __all__ = ["TuneOptions", "Param", "free_parameters", "tune", "write_report", "markdown",
            "stored_entry", "tune_for_compare", "main_tune", "BANDWIDTH_BOUNDS", "DAMPING_BOUNDS",
            "OBSERVER_FACTOR_BOUNDS", "NMPC_FACTOR_BOUNDS", "GRID_FACTORS", "OBSERVER_GRID",
-           "FORMAT", "TERMS"]
+           "FORMAT", "TERMS", "BUDGET_TOLERANCE", "INFEASIBLE", "objective", "over_budget",
+           "stored_markdown", "write_stored_markdown", "STORED_SCENARIOS"]
 
 FORMAT = "shiptrack-tune/1"
 #: Bounds of a per-axis bandwidth, rad/s (log-spaced search).
@@ -72,6 +80,12 @@ NMPC_FACTOR_BOUNDS = (0.1, 10.0)
 GRID_FACTORS = (0.25, 8.0)
 #: Factors on the rule's observer bandwidth of the coarse grid.
 OBSERVER_GRID = (0.25, 1.0, 4.0)
+#: Relative excess of a whole-run peak force over the continuous loop's budget that still
+#: counts as inside it (round-off of the budget's own run).
+BUDGET_TOLERANCE = 1e-6
+#: Added to the cost of a point outside the budget, so that every feasible point ranks first
+#: (the cost of a feasible point is at most a few hundred: ``ERROR_CAP`` and the weights).
+INFEASIBLE = 1e4
 #: The cost terms of :func:`shiptrack.studies.design.run_cost`.
 TERMS = ("cost", "E_d", "E_n", "F", "S", "X")
 _METRICS = ["rms_e", "peak_tau", "time_saturated", "rms_tau_late"]
@@ -95,6 +109,13 @@ class TuneOptions:
     t_final : float or None
         A shorter horizon for the tuning runs (s; NMPC); the held-out runs use the
         scenario's.
+    samples : int
+        Scrambled Sobol points (:func:`_samples`) after the grid (0: none), so that
+        a point whose axes differ in ratio from the rule's can win (the grid moves
+        every axis by one factor).
+    passes : int
+        Sweeps of the coordinate refinement over every parameter (it stops early when
+        a sweep improves nothing); more than one lets coupled axes move in turn.
     """
 
     tuning_seeds: int = 4
@@ -102,11 +123,14 @@ class TuneOptions:
     grid: int = 6
     refine: int = 4
     t_final: float | None = None
+    passes: int = 1
+    samples: int = 16
 
     def check(self) -> None:
         """Raise :class:`ScenarioError` naming the option that is out of range."""
         _d.check_counts(self, (("tuning_seeds", "--seeds", 1), ("held_out_seeds", "--held-out", 1),
-                               ("grid", "--grid", 2), ("refine", "--refine", 0)))
+                               ("grid", "--grid", 2), ("refine", "--refine", 0),
+                               ("passes", "--passes", 1), ("samples", "--samples", 0)))
         if self.t_final is not None and not (isinstance(self.t_final, (int, float))
                                              and math.isfinite(self.t_final)
                                              and self.t_final > 0):
@@ -214,6 +238,37 @@ class _Ctx:
     n_held: int
     deterministic: bool
     evaluated: dict[str, dict]
+    constrained: bool = False   # the peak-force budget is a constraint (continuous loop)
+
+
+def over_budget(rows: list[Mapping[str, Any]], budget: Any) -> float:
+    """The largest relative excess of a whole-run peak force over ``budget`` (0: inside).
+
+    Over every row (seed) and axis: ``max(0, peak_tau / budget - 1)``; a run that did not
+    end ``ok`` or has no finite peak counts as ``inf`` (its force is unknown).
+    """
+    worst = 0.0
+    for r in rows:
+        if r.get("status") != "ok":
+            return math.inf
+        for c, b in zip(("peak_tau_u_N", "peak_tau_v_N", "peak_tau_r_N_m"), budget,
+                        strict=True):
+            if not (math.isfinite(b) and b > 0):
+                continue
+            peak = _d._num(r, c)
+            if not math.isfinite(peak):
+                return math.inf
+            worst = max(worst, peak / b - 1.0)
+    return worst
+
+
+def objective(p: Mapping[str, Any]) -> float:
+    """What the search minimises: the mean tuning cost inside the budget, else
+    :data:`INFEASIBLE` plus the excess (capped), so every feasible point ranks first."""
+    excess = float(p.get("over_budget", 0.0))
+    if excess <= BUDGET_TOLERANCE:
+        return float(p["cost"]["mean"])
+    return INFEASIBLE + min(excess, INFEASIBLE) + float(p["cost"]["mean"])
 
 
 def _summarise(ctx: _Ctx, point: dict[str, Any], by_variant: dict[str, list[dict]]) -> dict:
@@ -230,7 +285,9 @@ def _summarise(ctx: _Ctx, point: dict[str, Any], by_variant: dict[str, list[dict
         c["ok"] = d.get("status") == "ok"
         c["seed_index"] = i
         per.append(c)
-    out = {"gains": _rounded(point), "per_seed": per}
+    out = {"gains": _rounded(point), "per_seed": per,
+           "over_budget": over_budget([rows["disturbed"][i] for i in sorted(rows["disturbed"])],
+                                      ctx.s.budget) if ctx.constrained else 0.0}
     for t in TERMS:
         out[t] = _d._ci([p[t] for p in per])
     for m in (*_RMS, "error_m", "force_N"):
@@ -318,6 +375,39 @@ def _grid(ctx: _Ctx, params: list[Param], rule: dict[str, Any], n: int,
     return points
 
 
+def _samples(ctx: _Ctx, params: list[Param], rule: dict[str, Any], n: int) -> list[dict]:
+    """``n`` scrambled Sobol points (:class:`scipy.stats.qmc.Sobol`, seed
+    ``design.TUNING_SEED``) of the box around the rule, each evaluated.
+
+    Per parameter: a bandwidth axis log-uniform over the rule's value times
+    :data:`GRID_FACTORS`; the damping uniform over :data:`DAMPING_BOUNDS`; a factor
+    (observer, NMPC) log-uniform over :data:`OBSERVER_GRID`'s span (NMPC: its
+    bounds).  Values are clipped to each parameter's bounds.
+    """
+    from scipy.stats import qmc
+
+    if n <= 0:
+        return []
+    u = qmc.Sobol(d=len(params), scramble=True, seed=_d.TUNING_SEED).random(n)
+    out = []
+    for row in u:
+        point = dict(rule)
+        for p, x in zip(params, row, strict=True):
+            if p.key == "controller.bandwidth":
+                lo, hi = (math.log10(float(rule[p.key][p.axis]) * f) for f in GRID_FACTORS)
+                value = 10.0 ** (lo + x * (hi - lo))
+            elif not p.log:
+                value = p.low + x * (p.high - p.low)
+            else:
+                span = (OBSERVER_GRID[0], OBSERVER_GRID[-1]) if p.key.startswith(
+                    "observer") else (p.low, p.high)
+                lo, hi = math.log10(span[0]), math.log10(span[1])
+                value = 10.0 ** (lo + x * (hi - lo))
+            point = _with(p, point, value)
+        out.append(_evaluate(ctx, point))
+    return out
+
+
 def _accepted(ctx: _Ctx, point: dict[str, Any]) -> bool:
     """Whether the scenario loads with these gains (the law's and observer's own checks)."""
     try:
@@ -327,36 +417,42 @@ def _accepted(ctx: _Ctx, point: dict[str, Any]) -> bool:
     return True
 
 
-def _refine(ctx: _Ctx, params: list[Param], best: dict, n: int) -> list[dict]:
-    """Bounded refinement of each coordinate in turn around the best point."""
+def _refine(ctx: _Ctx, params: list[Param], best: dict, n: int, passes: int = 1
+            ) -> list[dict]:
+    """Bounded refinement of each coordinate in turn around the best point, ``passes``
+    sweeps at most (stopping after a sweep that improves nothing)."""
     from scipy.optimize import minimize_scalar
 
     log = []
     point = dict(best["gains"])
     span = math.log10(GRID_FACTORS[1] / GRID_FACTORS[0])
-    for p in params:
-        x0 = p.to_x(_value(p, point))
-        if p.log:
-            step = span / 4
-            lo = max(p.to_x(p.low), x0 - step)
-            hi = min(p.to_x(p.high), x0 + step)
-        else:
-            lo, hi = p.low, p.high
-        if not hi > lo:
-            continue
-        before = len(ctx.evaluated)
+    for sweep in range(passes):
+        start = objective(_evaluate(ctx, point))
+        for p in params:
+            x0 = p.to_x(_value(p, point))
+            if p.log:
+                step = span / 4
+                lo = max(p.to_x(p.low), x0 - step)
+                hi = min(p.to_x(p.high), x0 + step)
+            else:
+                lo, hi = p.low, p.high
+            if not hi > lo:
+                continue
+            before = len(ctx.evaluated)
 
-        def f(x: float, p: Param = p, point: dict = point) -> float:
-            return _evaluate(ctx, _with(p, point, p.of_x(x)))["cost"]["mean"]
+            def f(x: float, p: Param = p, point: dict = point) -> float:
+                return objective(_evaluate(ctx, _with(p, point, p.of_x(x))))
 
-        res = minimize_scalar(f, bounds=(lo, hi), method="bounded",
-                              options={"xatol": 0.01 if p.log else 0.02, "maxiter": n})
-        cand = _evaluate(ctx, _with(p, point, p.of_x(float(res.x))))
-        if cand["cost"]["mean"] < _evaluate(ctx, point)["cost"]["mean"]:
-            point = dict(cand["gains"])
-        log.append({"parameter": p.name, "bounds_x": [lo, hi], "log10": p.log,
-                    "x": float(res.x), "value": _value(p, point),
-                    "evaluations": len(ctx.evaluated) - before})
+            res = minimize_scalar(f, bounds=(lo, hi), method="bounded",
+                                  options={"xatol": 0.01 if p.log else 0.02, "maxiter": n})
+            cand = _evaluate(ctx, _with(p, point, p.of_x(float(res.x))))
+            if objective(cand) < objective(_evaluate(ctx, point)):
+                point = dict(cand["gains"])
+            log.append({"parameter": p.name, "pass": sweep + 1, "bounds_x": [lo, hi],
+                        "log10": p.log, "x": float(res.x), "value": _value(p, point),
+                        "evaluations": len(ctx.evaluated) - before})
+        if not objective(_evaluate(ctx, point)) < start:
+            break
     return log
 
 
@@ -480,18 +576,19 @@ def tune(source: str, controller: str, overrides: Mapping[str, Any] | None = Non
     keys, _, _ = _d.seed_sets(s, variants, opt.tuning_seeds, opt.held_out_seeds)
     det = not keys
     ctx = _Ctx(s, fixed, variants, 1 if det else opt.tuning_seeds,
-               1 if det else opt.held_out_seeds, det, {})
+               1 if det else opt.held_out_seeds, det, {}, constrained=not s.sampled)
     rule_eval = _evaluate(ctx, rule)
     grid = _grid(ctx, params, rule, opt.grid, Path(out) if out is not None else None)
     hook(2, 5)
-    best = min([rule_eval, *grid], key=lambda p: p["cost"]["mean"])
-    refinement = _refine(ctx, params, best, opt.refine) if opt.refine > 0 else []
+    sampled = _samples(ctx, params, rule, opt.samples)
+    best = min([rule_eval, *grid, *sampled], key=objective)
+    refinement = _refine(ctx, params, best, opt.refine, opt.passes) if opt.refine > 0 else []
     hook(3, 5)
     tuning_points = [p for k, p in ctx.evaluated.items()
                      if not k.endswith("#held") and "refused" not in p]
     refused = [{"gains": p["gains"], "why": p["refused"]} for p in ctx.evaluated.values()
                if "refused" in p]
-    chosen = min(tuning_points, key=lambda p: p["cost"]["mean"])
+    chosen = min(tuning_points, key=objective)
     # Held-out: the scenario's own horizon.
     if opt.t_final is not None:
         fixed_h = {k: v for k, v in fixed.items() if k != "simulation.t_final"}
@@ -520,12 +617,14 @@ def tune(source: str, controller: str, overrides: Mapping[str, Any] | None = Non
         "within_bounds": _within(params, chosen["gains"]),
         "predicted": _public(chosen), "held_out": {k: _public(v) for k, v in held.items()},
         "paired": diff, "verdict": verdict,
+        "within_budget": chosen.get("over_budget", 0.0) <= BUDGET_TOLERANCE,
         "cost": _cost_doc(s, ctx),
         "seeds": {"keys": keys, "tuning_batch_seed": _d.TUNING_SEED,
                   "held_out_batch_seed": _d.HELD_OUT_SEED, "tuning": ctx.n_tune,
                   "held_out": ctx.n_held, "deterministic": det, "disjoint": True,
                   "tuning_t_final_s": opt.t_final},
         "search": {"grid_factors": [float(x) for x in np.geomspace(*GRID_FACTORS, opt.grid)],
+                   "sobol_samples": opt.samples, "passes": opt.passes,
                    "observer_grid": list(OBSERVER_GRID), "refinement": refinement,
                    "evaluations": len(tuning_points), "refused": refused},
         "options": dataclasses.asdict(opt),
@@ -556,6 +655,7 @@ def _cost_doc(s: Any, ctx: _Ctx) -> dict[str, Any]:
             "bands": {"position_m": s.bands[0], "heading_rad": s.bands[1]},
             "force_budget": [None if not math.isfinite(b) else b for b in s.budget],
             "force_budget_source": s.budget_source,
+            "budget_is_constraint": bool(ctx.constrained),
             "noise_variant": _d.NOISE_ONLY if "noise" in ctx.variants else None,
             "t_final_s": s.t_final, "transient_s": float(s.scenario.report.transient)}
 
@@ -623,6 +723,10 @@ def command(source: str, controller: str, user: Mapping[str, Any], opt: TuneOpti
     parts = ["shiptrack", "tune", str(source), "--controller", controller,
              "--seeds", str(opt.tuning_seeds), "--held-out", str(opt.held_out_seeds),
              "--grid", str(opt.grid), "--refine", str(opt.refine)]
+    if opt.passes != 1:
+        parts += ["--passes", str(opt.passes)]
+    if opt.samples != TuneOptions.samples:
+        parts += ["--samples", str(opt.samples)]
     if opt.t_final is not None:
         parts += ["--t-final", f"{opt.t_final:g}"]
     for k, v in user.items():
@@ -664,7 +768,9 @@ def stored_entry(d: Mapping[str, Any]) -> dict[str, Any]:
                          **{f"tuned_{m}": ho["tuned"][m] for m in _RMS},
                          **{f"rule_{m}": ho["rule"][m] for m in _RMS}},
             "predicted_cost": d["predicted"]["cost"], "path": d["path"],
-            "within_bounds": d["within_bounds"]}
+            "within_bounds": d["within_bounds"],
+            "within_budget": d.get("within_budget", True),
+            "over_budget": d["predicted"].get("over_budget", 0.0)}
 
 
 # --------------------------------------------------------------------------- the report
@@ -778,7 +884,8 @@ def main_tune(args: Any) -> int:
     log = logging.getLogger("shiptrack.cli")
     overrides = dict(parse_override(o) for o in args.overrides)
     opt = TuneOptions(tuning_seeds=args.seeds, held_out_seeds=args.held_out, grid=args.grid,
-                      refine=args.refine, t_final=args.t_final)
+                      refine=args.refine, t_final=args.t_final, passes=args.passes,
+                      samples=args.samples)
     opt.check()
     out = Path(args.out)
     if out.exists() and not out.is_dir():
@@ -795,3 +902,94 @@ def main_tune(args: Any) -> int:
     log.info(f"wrote {', '.join(p.name for p in files)} into {out}/ in {d['wall_s']:.1f} s")
     return 0
 
+
+
+# --------------------------------------------------------------------------- docs/tuning.md
+
+#: The built-in scenarios whose stored gains docs/tuning.md tabulates.
+STORED_SCENARIOS = ("paper-fig1", "paper-fig2", "realistic-cybership2", "realistic-monohull")
+
+
+def _gains_text(g: Mapping[str, Any]) -> str:
+    def vec(v: Any) -> str:
+        return "[" + ", ".join(f"{float(x):.3g}" for x in v) + "]"
+
+    parts = []
+    if "controller.k2" in g:
+        parts.append(f"k2 {float(g['controller.k2']):.4g}")
+    if "controller.bandwidth" in g:
+        parts.append(f"bandwidth {vec(g['controller.bandwidth'])}")
+    if "controller.damping" in g:
+        parts.append(f"damping {float(g['controller.damping']):.4g}")
+    if "observer.bandwidth" in g:
+        parts.append(f"observer bw {vec(g['observer.bandwidth'])}")
+    if "nmpc.error_scale" in g:
+        parts.append(f"nmpc.error_scale {vec(g['nmpc.error_scale'])}")
+    return "; ".join(parts)
+
+
+def stored_markdown(names: tuple[str, ...] = STORED_SCENARIOS) -> str:
+    """The stored-gains tables of ``docs/tuning.md``, from ``shiptrack/tuned/*.json``.
+
+    Per scenario and controller: the rule's and the tuned gains, the held-out cost of
+    each (mean) with the paired difference tuned minus rule and its 95 % interval, the
+    verdict, whether the tuned point is inside the peak-force budget where that is a
+    constraint, and the held-out RMS e_x and e_y.  ``tests/test_tune.py`` checks that
+    the page holds this text.
+    """
+    from shiptrack.io.tuned import stored
+
+    def num(c: Mapping[str, Any], key: str = "mean") -> str:
+        v = c.get(key)
+        return "n/a" if v is None or not math.isfinite(float(v)) else f"{float(v):.4g}"
+
+    out = []
+    for name in names:
+        data = stored(name)
+        if data is None:
+            continue
+        rows = data["controllers"]
+        opts = {json.dumps(e["options"], sort_keys=True) for e in rows.values()}
+        out += [f"### {name}", "",
+                "| controller | rule | tuned | held-out cost: rule | tuned | paired "
+                "(tuned - rule) [95 %] | verdict | inside the budget | rms e_x, e_y "
+                "rule -> tuned (m) |", "|---|---|---|---|---|---|---|---|---|"]
+        for ctrl, e in rows.items():
+            h = e["held_out"]
+            p = h["paired_cost"]
+            if e["cost"].get("budget_is_constraint"):
+                budget = "yes" if e.get("within_budget", True) else "**no**"
+            elif str(e["cost"].get("force_budget_source", "")).startswith("atan-output's"):
+                budget = "n/a (its peak is the budget)"
+            else:
+                budget = "n/a (the thrusters saturate)"
+            out.append(
+                f"| {ctrl} | {_gains_text(e['rule_gains'])} | {_gains_text(e['gains'])} "
+                f"| {num(h['rule_cost'])} | {num(h['tuned_cost'])} | {num(p)} "
+                f"[{num(p, 'lo')}, {num(p, 'hi')}] | {h['verdict']} | {budget} "
+                f"| {num(h['rule_rms_e_x_m'])}, {num(h['rule_rms_e_y_m'])} -> "
+                f"{num(h['tuned_rms_e_x_m'])}, {num(h['tuned_rms_e_y_m'])} |")
+        out.append("")
+        for o in sorted(opts):
+            seeds = json.loads(o)
+            out.append(f"Options: tuning seeds {seeds['tuning_seeds']}, held-out "
+                       f"{seeds['held_out_seeds']}, grid {seeds['grid']}, refine "
+                       f"{seeds['refine']}, Sobol points {seeds.get('samples', 0)}, passes "
+                       f"{seeds.get('passes', 1)}, tuning horizon "
+                       f"{'the scenario' if seeds['t_final'] is None else seeds['t_final']}"
+                       f"{' s' if seeds['t_final'] is not None else ''}.")
+        out.append("")
+    return "\n".join(out)
+
+
+def write_stored_markdown(path: str | Path) -> None:
+    """Replace the text between ``<!-- stored-gains:begin -->`` and ``<!-- stored-gains:end -->``
+    of ``path`` (``docs/tuning.md``) with :func:`stored_markdown` (atomic write)."""
+    path = Path(path)
+    text = path.read_text()
+    begin, end = "<!-- stored-gains:begin -->", "<!-- stored-gains:end -->"
+    i, j = text.index(begin) + len(begin), text.index(end)
+    new = text[:i] + "\n" + stored_markdown() + text[j:]
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(new)
+    tmp.replace(path)
