@@ -40,7 +40,9 @@ COMPILED = sorted(c for c in META["cases"] if c.endswith("/compiled"))
 
 
 def test_the_data_was_made_before_the_move():
-    assert META["commit"][:7] == "20e013c"
+    # Regenerated on main after the fair-comparison observer defaults (issue 18), before
+    # the move: the engine of 9644a8d is the monolithic one.
+    assert META["commit"][:7] == "9644a8d"
     assert len(READABLE) == len(COMPILED) >= 12
     observers = {MAKE.CONTROLLERS[c["controller"]].get("observer.type")
                  for c in META["cases"].values()}
