@@ -245,9 +245,11 @@ def test_over_budget_and_the_objective_rank_feasible_points_first():
     barely = {"cost": {"mean": 51.0}, "over_budget": tu.BUDGET_TOLERANCE / 2}
     ranked = sorted([cheap_but_over, dear_but_inside, barely], key=tu.objective)
     assert ranked == [dear_but_inside, barely, cheap_but_over]
-    # Among infeasible points, the smaller excess first.
-    assert tu.objective({"cost": {"mean": 9.0}, "over_budget": 0.1}) < tu.objective(
-        {"cost": {"mean": 0.0}, "over_budget": 0.2})
+    # An infeasible point: INFEASIBLE plus its excess (capped) plus its cost.
+    assert tu.objective({"cost": {"mean": 9.0}, "over_budget": 0.1}) == pytest.approx(
+        tu.INFEASIBLE + 0.1 + 9.0)
+    assert tu.objective({"cost": {"mean": 1.0}, "over_budget": math.inf}) == pytest.approx(
+        2 * tu.INFEASIBLE + 1.0)
 
 
 @pytest.mark.parametrize("ctrl", ["pd-fullstate", "pid-fullstate", "backstepping-fullstate"])
