@@ -116,6 +116,6 @@ def test_settling_band_crosses_the_wire_and_is_drawn(result):
     header, back = fw._receive(io.BytesIO(buf.getvalue()))
     received = PlotData(**back, title=header["title"])  # as the helper's main() builds it
     fig = plot(received, "errors", ax=Figure().subplots(2, 1))
-    gids = {p.get_gid() for p in fig.axes[0].patches}
+    gids = {p.get_gid() for a in (fig.axes[0], fig.axes[2]) for p in a.patches}  # [2]: heading
     assert gids == {"settling-band-position", "settling-band-heading"}
     assert fig.axes[0].get_title() == data.title

@@ -104,7 +104,24 @@ def short():
 
 
 def _lines(ax):
-    return {line.get_label(): line for line in ax.get_lines()}
+    """The labelled lines of ``ax`` and, for a linear error panel, of its heading axis."""
+    lines = {line.get_label(): line for line in ax.get_lines()}
+    twin = _heading_axis(ax)
+    if twin is not None:
+        lines.update({line.get_label(): line for line in twin.get_lines()})
+    return lines
+
+
+def _heading_axis(ax):
+    """The heading's own axis, the twin of an error panel (None if it has none)."""
+    twins = [a for a in _figure_axes(ax) if a is not ax and a.get_label() == plotting.HEADING_AXIS
+             and a.get_position().bounds == ax.get_position().bounds]
+    return twins[0] if twins else None
+
+
+def _figure_axes(ax):
+    fig = ax.figure
+    return fig.axes if fig is not None else []
 
 
 def _span_y(ax, patch):
@@ -136,6 +153,9 @@ def test_plot_draws_into_the_given_axes(short):
     one = Figure().subplots()
     assert plot(short, "errors", ax=one) is one.figure  # the linear panel alone
     assert {"x - x_d (m)", "y - y_d (m)", "psi - psi_d (rad)"} <= set(_lines(one))
+    # The heading on its own axis: metres on the left, radians on the right.
+    assert {line.get_label() for line in one.get_lines()} == {"x - x_d (m)", "y - y_d (m)"}
+    assert [line.get_label() for line in _heading_axis(one).get_lines()] == ["psi - psi_d (rad)"]
 
     track = Figure().subplots()
     short.plot("track", ax=track)
@@ -230,10 +250,12 @@ def test_heading_in_degrees(short):
     np.testing.assert_allclose(lines["psi - psi_d (deg)"].get_ydata(),
                                np.degrees(short.e[::step, 2]))
     np.testing.assert_array_equal(lines["x - x_d (m)"].get_ydata(), short.e[::step, 0])
-    assert lin.get_ylabel() == "tracking error (m, deg)"
+    assert lin.get_ylabel() == "position error (m)"
+    assert _heading_axis(lin).get_ylabel() == "heading error (deg)"
     assert fig.axes[1].get_ylabel() == "|error| (m, deg)"
-    (head,) = [p for p in lin.patches if p.get_gid() == "settling-band-heading"]
-    low, high = _span_y(lin, head)
+    psi = _heading_axis(lin)
+    (head,) = [p for p in psi.patches if p.get_gid() == "settling-band-heading"]
+    low, high = _span_y(psi, head)
     assert high == pytest.approx(math.degrees(0.01)) and low == pytest.approx(-high)
     # SI stays the default.
     rad = short.plot("errors", ax=Figure().subplots(2, 1))
@@ -248,17 +270,21 @@ def test_settling_bands_drawn_from_the_scenario():
     }))
     np.testing.assert_array_equal(PlotData.of(run).settle_band, [0.2, 0.2, 0.03])
     fig = run.plot("errors", ax=Figure().subplots(2, 1))
-    lin, log = fig.axes
-    bands = {p.get_gid(): _span_y(lin, p) for p in lin.patches}
+    lin, log, psi = fig.axes
+    assert psi is _heading_axis(lin)
+    bands = {p.get_gid(): _span_y(a, p) for a in (lin, psi) for p in a.patches}
+    assert [p.get_gid() for p in lin.patches] == ["settling-band-position"]
+    assert [p.get_gid() for p in psi.patches] == ["settling-band-heading"]
     assert bands["settling-band-position"] == pytest.approx((-0.2, 0.2))
     assert bands["settling-band-heading"] == pytest.approx((-0.03, 0.03))
     edges = {line.get_gid(): line.get_ydata()[0] for line in log.get_lines() if line.get_gid()}
     assert edges == pytest.approx({"settling-band-position": 0.2, "settling-band-heading": 0.03})
-    labels = lin.get_legend_handles_labels()[1]
+    labels = [t.get_text() for t in lin.get_legend().get_texts()]
     assert "settling band x, y (±0.2 m)" in labels and "settling band psi (±0.03 rad)" in labels
 
     off = run.plot("errors", ax=Figure().subplots(2, 1), band=False)
     assert not off.axes[0].patches and not [x for x in off.axes[1].get_lines() if x.get_gid()]
+    assert not _heading_axis(off.axes[0]).patches
     data = _synthetic(np.zeros((10, 3)), band=None)  # no scenario: no band
     none = plot(data, "errors", ax=Figure().subplots(2, 1))
     assert not none.axes[0].patches
@@ -311,7 +337,8 @@ def test_readme_figure_plots_a_fresh_run(fig1):
     assert "(docs/images/paper-fig1-errors.png)" in (ROOT / "README.md").read_text()
     result, fig = script.readme_figure()
     try:
-        lin, log = fig.axes
+        lin, log, psi = fig.axes
+        assert psi is _heading_axis(lin)
         step = plotting._stride(fig1.t.size).step
         lines, log_lines = _lines(lin), _lines(log)
         for j, name in enumerate(("x - x_d (m)", "y - y_d (m)", "psi - psi_d (rad)")):
@@ -321,10 +348,63 @@ def test_readme_figure_plots_a_fresh_run(fig1):
             np.testing.assert_allclose(y, fig1.e[::step, j], rtol=0, atol=1e-5)
             np.testing.assert_allclose(log_lines[name].get_ydata(), np.abs(y))
         assert lines["x - x_d (m)"].get_ydata()[0] == pytest.approx(5.0)  # eta0 x = 5, x_d(0) = 0
-        bands = {p.get_gid(): _span_y(lin, p) for p in lin.patches}
+        bands = {p.get_gid(): _span_y(a, p) for a in (lin, psi) for p in a.patches}
         report = fig1.scenario.report
         assert bands["settling-band-position"][1] == pytest.approx(report.settle_position)
         assert bands["settling-band-heading"][1] == pytest.approx(report.settle_heading)
     finally:
         plt.close(fig)
     assert script.OUT.read_bytes().startswith(b"\x89PNG\r\n\x1a\n")
+
+
+def test_heading_on_its_own_axis_and_legend_off_the_data(fig1):
+    """errors: the heading error fills an axis of its own, the legend covers no data."""
+    fig = fig1.plot("errors", ax=Figure(figsize=(8, 6)).subplots(2, 1))
+    lin = fig.axes[0]
+    psi = _heading_axis(lin)
+    assert psi.get_ylabel() == "heading error (rad)" and lin.get_ylabel() == "position error (m)"
+    # The heading axis is scaled to the heading error: its trace spans most of the axis
+    # (on the metres axis a 0.5 rad error beside 5 m would span a twentieth of it).
+    span = np.ptp(fig1.e[:, 2])
+    low, high = psi.get_ylim()
+    assert span / (high - low) > 0.5
+    assert np.ptp(fig1.e[:, :2]) / np.ptp(lin.get_ylim()) > 0.5
+    fig.canvas.draw()
+    legend = lin.get_legend().get_window_extent()
+    for panel in fig.axes:
+        assert not legend.overlaps(panel.get_window_extent())  # above the panels
+    assert legend.y1 < lin.title.get_window_extent().y0 + 1  # under the title
+    assert {t.get_text() for t in lin.get_legend().get_texts()} >= {
+        "x - x_d (m)", "y - y_d (m)", "psi - psi_d (rad)"}
+
+
+def test_controls_draw_the_finite_actuator_limits():
+    """controls: +/-actuators.limit on each channel where it is finite, in the axis' unit."""
+    tau = np.column_stack([np.linspace(-2e5, 2e5, 30), np.zeros(30), np.linspace(0, 5e5, 30)])
+    command = 6.0 * tau
+    data = _synthetic(tau, command)
+    data = PlotData(**{**vars(data), "tau_limit": np.array([2.5e5, np.inf, 6.4e5])})
+    fig = plot(data, "controls", ax=Figure().subplots(3, 1))
+    factors = [engineering_prefix(np.concatenate([tau[:, j], command[:, j]]))[0]
+               for j in range(3)]
+    for ax, limit, factor in zip(fig.axes, (2.5e5, np.inf, 6.4e5), factors, strict=True):
+        drawn = sorted(line.get_ydata()[0] for line in ax.get_lines()
+                       if line.get_gid() == "thrust-limit")
+        if np.isfinite(limit):
+            assert drawn == pytest.approx([-limit / factor, limit / factor])
+        else:
+            assert drawn == []
+    assert fig.axes[0].get_ylabel() == "tau_u (MN)"
+    labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert "actuator limit (±0.25 MN)" in labels
+    # No actuators (the continuous loop): nothing drawn.
+    bare = plot(_synthetic(tau), "controls", ax=Figure().subplots(3, 1))
+    assert not [x for ax in bare.axes for x in ax.get_lines() if x.get_gid() == "thrust-limit"]
+
+
+def test_tau_limit_taken_from_the_scenario_actuators():
+    sc = load_scenario("realistic-monohull")
+    from types import SimpleNamespace
+    fake = SimpleNamespace(scenario=sc)
+    np.testing.assert_array_equal(plotting._tau_limit(fake), sc.config["actuators.limit"])
+    assert plotting._tau_limit(SimpleNamespace(scenario=load_scenario("paper-fig1"))) is None

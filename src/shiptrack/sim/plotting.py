@@ -42,7 +42,7 @@ SimulationResult = Any
 
 __all__ = [
     "write_figures", "FIGURES", "plot", "plot_errors", "plot_track", "plot_controls", "KINDS",
-    "PlotData", "PLOTTED", "OPTIONS", "AXES", "HEADING_UNITS", "engineering_prefix",
+    "PlotData", "PLOTTED", "OPTIONS", "AXES", "HEADING_UNITS", "HEADING_AXIS", "engineering_prefix",
 ]
 
 
@@ -97,6 +97,10 @@ class PlotData:
         The scenario's settling bands ``[x (m), y (m), psi (rad)]``
         (``report.settle_position`` twice, then ``report.settle_heading``);
         ``None`` when the result has no scenario.
+    tau_limit : numpy.ndarray or None
+        The actuators' saturation limits ``[tau_u (N), tau_v (N), tau_r (N m)]``
+        (``actuators.limit``; ``inf`` where a channel is unlimited); ``None`` for a
+        run without actuators (the continuous loop).
     """
 
     t: np.ndarray
@@ -107,6 +111,7 @@ class PlotData:
     title: str
     tau_command: np.ndarray | None = None
     settle_band: np.ndarray | None = None
+    tau_limit: np.ndarray | None = None
 
     @classmethod
     def of(cls, result: SimulationResult | PlotData) -> PlotData:
@@ -115,7 +120,14 @@ class PlotData:
             return result
         arrays = {k: getattr(result, k, None) for k in PLOTTED}
         return cls(**{k: np.asarray(v) for k, v in arrays.items() if v is not None},
-                   title=_title(result), settle_band=_settle_band(result))
+                   title=_title(result), settle_band=_settle_band(result),
+                   tau_limit=_tau_limit(result))
+
+
+def _tau_limit(result: SimulationResult) -> np.ndarray | None:
+    sampled = getattr(getattr(result, "scenario", None), "sampled", None)
+    limit = getattr(getattr(sampled, "actuators", None), "limit", None)
+    return None if limit is None else np.asarray(limit, dtype=float).reshape(3)
 
 
 def _settle_band(result: SimulationResult) -> np.ndarray | None:
@@ -179,43 +191,62 @@ def engineering_prefix(values: Any) -> tuple[float, str]:
 # --- drawing into axes --------------------------------------------------------------
 
 
+#: The label of the heading's own y axis (a twin of the linear panel), to find it.
+HEADING_AXIS = "heading error"
+
+
 def _draw_errors(data: PlotData, axes: Sequence[Axes], *, heading_unit: str,
                  band: bool) -> None:
     """Tracking errors in the paper's style: x solid, y dash-dot, psi dotted.
 
-    ``axes[0]`` is linear (as in the paper); ``axes[1]``, if given, shows ``|e|`` on
-    a log scale so the exponential convergence is visible.  The scenario's settling
-    bands are shaded on the linear panel and drawn as dashed lines (the band's edge)
-    on the log one.
+    ``axes[0]`` is linear (as in the paper), x and y in metres on its left axis
+    and the heading in rad (or deg) on a right axis of its own (a twin, labelled
+    :data:`HEADING_AXIS`): on one axis a 0.1 rad heading error would be a flat
+    line beside 5 m of position error.  ``axes[1]``, if given, shows ``|e|`` on a
+    log scale so the exponential convergence is visible (decades of m and rad
+    share it well).  The scenario's settling bands are shaded on the linear panel
+    (the heading band on the heading axis) and drawn as dashed lines (the band's
+    edge) on the log one.  The legend sits above the linear panel, off the data.
     """
     from matplotlib.ticker import FuncFormatter
 
     ax = axes[0]
     ax_log = axes[1] if len(axes) > 1 else None
+    ax_psi = ax.twinx()
+    ax_psi.set_label(HEADING_AXIS)
     deg = heading_unit == "deg"
     scale = np.array([1.0, 1.0, 180.0 / math.pi if deg else 1.0])
     hu = "deg" if deg else "rad"
-    styles = (("x - x_d (m)", "-"), ("y - y_d (m)", "-."), (f"psi - psi_d ({hu})", ":"))
+    heading_color = "tab:brown"
+    styles = (("x - x_d (m)", "-", ax, "k"), ("y - y_d (m)", "-.", ax, "k"),
+              (f"psi - psi_d ({hu})", ":", ax_psi, heading_color))
     k = _stride(data.t.size)
     t, e = data.t[k], data.e[k] * scale
     if band and data.settle_band is not None:
         pos, head = float(data.settle_band[0]), float(data.settle_band[2]) * scale[2]
-        for b, color, gid, label in (
-            (pos, "tab:blue", "settling-band-position", f"settling band x, y (±{pos:g} m)"),
-            (head, "tab:orange", "settling-band-heading", f"settling band psi (±{head:.3g} {hu})"),
+        for b, target, color, gid, text in (
+            (pos, ax, "tab:blue", "settling-band-position", f"settling band x, y (±{pos:g} m)"),
+            (head, ax_psi, "tab:orange", "settling-band-heading",
+             f"settling band psi (±{head:.3g} {hu})"),
         ):
-            ax.axhspan(-b, b, color=color, alpha=0.18, lw=0, zorder=0.5, label=label, gid=gid)
+            target.axhspan(-b, b, color=color, alpha=0.18, lw=0, zorder=0.5, label=text, gid=gid)
             if ax_log is not None:
                 ax_log.axhline(b, color=color, lw=1.0, ls="--", zorder=0.6, gid=gid)
-    for j, (label, ls) in enumerate(styles):
-        ax.plot(t, e[:, j], ls, color="k", label=label)
+    for j, (name, ls, target, color) in enumerate(styles):
+        target.plot(t, e[:, j], ls, color=color, label=name)
         if ax_log is not None:
             with np.errstate(divide="ignore"):
-                ax_log.semilogy(t, np.abs(e[:, j]), ls, color="k", label=label)
-    ax.set_ylabel(f"tracking error (m, {hu})")
-    ax.legend(loc="upper right")
+                ax_log.semilogy(t, np.abs(e[:, j]), ls, color=color, label=name)
+    ax.set_ylabel("position error (m)")
+    ax_psi.set_ylabel(f"heading error ({hu})", color=heading_color)
+    ax_psi.tick_params(axis="y", colors=heading_color)
+    handles, labels = ax.get_legend_handles_labels()
+    more = ax_psi.get_legend_handles_labels()
+    # Above the panel, under the title: off the data, whatever the run.
+    ax.legend(handles + more[0], labels + more[1], loc="lower center",
+              bbox_to_anchor=(0.5, 1.0), ncol=3, fontsize=8, frameon=False)
     ax.grid(alpha=0.3)
-    ax.set_title(data.title, fontsize=9)
+    ax.set_title(data.title, fontsize=9, pad=36)
     if ax_log is None:
         ax.set_xlabel("time (s)")
         return
@@ -246,27 +277,40 @@ def _draw_track(data: PlotData, axes: Sequence[Axes]) -> None:
 
 
 def _draw_controls(data: PlotData, axes: Sequence[Axes]) -> None:
-    """Surge and sway force and yaw moment against time, in N/kN/MN and N m/kN m/MN m."""
+    """Surge and sway force and yaw moment against time, in N/kN/MN and N m/kN m/MN m.
+
+    Where the actuators saturate a channel (a finite ``actuators.limit``), the
+    limit is drawn as a pair of dash-dot red lines at ``+/-limit`` (gid
+    ``"thrust-limit"``): a command beyond them is what the thrusters cannot give.
+    """
     from matplotlib.ticker import ScalarFormatter
 
     names = (("tau_u", "N"), ("tau_v", "N"), ("tau_r", "N m"))
     commanded = data.tau_command
+    limits = np.full(3, np.inf) if data.tau_limit is None else np.asarray(data.tau_limit, float)
     # Every sample: the command peaks in the first samples, and striding would hide them.
     for j, ax in enumerate(axes):
         columns = [data.tau[:, j]] if commanded is None else [data.tau[:, j], commanded[:, j]]
         factor, prefix = engineering_prefix(np.concatenate(columns))
+        name, unit = names[j]
         if commanded is not None:
             ax.plot(data.t, commanded[:, j] / factor, "--", color="0.5", label="commanded")
         ax.plot(data.t, data.tau[:, j] / factor, color="k",
                 label="applied" if commanded is not None else None)
-        name, unit = names[j]
+        if np.isfinite(limits[j]) and limits[j] > 0:
+            lim = limits[j] / factor
+            ax.axhline(lim, color="tab:red", ls="-.", lw=1.0, zorder=1.5, gid="thrust-limit",
+                       label=f"actuator limit (±{lim:.3g} {prefix}{unit})")
+            ax.axhline(-lim, color="tab:red", ls="-.", lw=1.0, zorder=1.5, gid="thrust-limit")
         ax.set_ylabel(f"{name} ({prefix}{unit})")
         formatter = ax.yaxis.get_major_formatter()
         if isinstance(formatter, ScalarFormatter):
             formatter.set_useOffset(False)  # no "+2e6" offset text: the unit says it
         ax.grid(alpha=0.3)
+        if np.isfinite(limits[j]) and limits[j] > 0:
+            ax.legend(loc="upper right", fontsize=8)
     axes[-1].set_xlabel("time (s)")
-    if commanded is not None:
+    if commanded is not None and axes[0].get_legend() is None:
         axes[0].legend(loc="upper right")
     axes[0].set_title(data.title, fontsize=9)
 
@@ -275,7 +319,7 @@ def _draw_controls(data: PlotData, axes: Sequence[Axes]) -> None:
 
 
 def _layout_errors(fig: Figure) -> list[Axes]:
-    fig.subplots_adjust(left=0.1, right=0.97, bottom=0.09, top=0.94, hspace=0.08)
+    fig.subplots_adjust(left=0.1, right=0.9, bottom=0.09, top=0.87, hspace=0.08)
     return list(fig.subplots(2, 1, sharex=True))
 
 
