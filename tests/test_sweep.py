@@ -442,3 +442,45 @@ def test_sigkill_mid_sweep_then_resume_loses_and_repeats_nothing(tmp_path):
     a, b = sweep.load(out), sweep.load(clean)
     assert len(a) == total and a["run_id"].is_unique
     pd.testing.assert_frame_equal(a, b, check_exact=True)
+
+
+def _grid_summary(means, half_width):
+    """A summary of a 2 x 2 grid over keys a and b, one metric column."""
+    rows = []
+    for point, (a, b) in enumerate([(1, 10), (1, 20), (2, 10), (2, 20)]):
+        m = means[point]
+        rows.append({"point": point, "a": a, "b": b, "metric": "rms_e_psi_rad", "runs": 3,
+                     "n": 3, "mean": m, "ci95_low": m - half_width, "ci95_high": m + half_width,
+                     "failure_rate": 0.0})
+    return pd.DataFrame(rows)
+
+
+def test_heat_map_colours_show_only_resolved_differences():
+    """A panel whose means differ by less than their intervals (or printed digits) is one
+    colour and says so; a resolved one spans its means and states the span."""
+    from shiptrack.studies import sweep_report as sr
+
+    # Issue 23: psi means 0.1172-0.1175 rad, all printed "0.117" (3 digits).
+    flat = sr._heatmap_figure(_grid_summary([0.1172, 0.1173, 0.1174, 0.1175], 1e-5),
+                              ["a", "b"], ["rms_e_psi_rad"])
+    ax = flat.axes[0]
+    norm = ax.images[0].norm
+    assert norm.vmax - norm.vmin == pytest.approx(1e-3)  # one unit of the 3rd digit
+    assert (norm.vmin + norm.vmax) / 2 == pytest.approx(0.11735)
+    assert np.ptp(norm(ax.images[0].get_array())) == pytest.approx(0.3)  # 0.3 of the scale
+    assert "no resolved difference: span 0.0003 < resolution 0.001" in ax.get_title()
+    # The intervals wider than the span: not resolved either, the scale spans the width.
+    wide = sr._heatmap_figure(_grid_summary([1.0, 1.5, 2.0, 2.5], 2.0), ["a", "b"],
+                              ["rms_e_psi_rad"])
+    norm = wide.axes[0].images[0].norm
+    assert norm.vmax - norm.vmin == pytest.approx(4.0)
+    assert "no resolved difference" in wide.axes[0].get_title()
+    # Resolved: the scale spans the means exactly, the colour bar states the span.
+    sharp = sr._heatmap_figure(_grid_summary([1.0, 1.5, 2.0, 2.5], 0.01), ["a", "b"],
+                               ["rms_e_psi_rad"])
+    ax = sharp.axes[0]
+    norm = ax.images[0].norm
+    assert (norm.vmin, norm.vmax) == pytest.approx((1.0, 2.5))
+    assert "no resolved" not in ax.get_title()
+    bar = sharp.axes[1]
+    assert bar.get_ylabel() == "mean; means span 1.5"

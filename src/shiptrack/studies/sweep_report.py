@@ -9,7 +9,9 @@ Failed runs count in the failure rate; their metrics (where the run produced
 any) count in the statistics like the others.
 
 Figures: a heat map per axis of the chosen metric for a two-key grid (each cell
-annotated with the mean and its interval), a line plot with the interval band
+annotated with the mean and its interval; each panel's colour scale spans at least
+the resolution of its means, so a panel whose cells differ by less than their
+intervals or their printed digits shows one colour and says so), a line plot with the interval band
 (and the 5-95 % quantile band) for one key, and histograms for ``[random]``
 samples.  Everything goes to ``DIR/report/``: ``summary.csv``, ``summary.md``
 and the PNG figures, each written atomically.
@@ -145,13 +147,53 @@ def _pick(cols: list[str], wanted: list[str] | None) -> list[str]:
     return out
 
 
-def _heatmaps(summary, keys: list[str], cols: list[str], folder: Path) -> list[Path]:
+def _resolution(means: np.ndarray, low: np.ndarray, high: np.ndarray) -> float:
+    """The smallest difference of the means a heat map's colours may show.
+
+    The larger of the median width of the cells' 95 % intervals (a difference below
+    it is not resolved by the seeds) and one unit of the cells' printed third
+    significant figure (a difference below it the annotations themselves deny).
+    """
+    widths = (high - low)[np.isfinite(high - low)]
+    width = float(np.median(widths)) if widths.size else 0.0
+    finite = np.abs(means[np.isfinite(means)])
+    peak = float(finite.max()) if finite.size else 0.0
+    digit = 10.0 ** (math.floor(math.log10(peak)) - 2) if peak > 0 else 0.0
+    return max(width, digit)
+
+
+def _colour_range(grid: np.ndarray, resolution: float) -> tuple[float, float, bool]:
+    """``(vmin, vmax, resolved)``: the colour scale of one heat-map panel.
+
+    The scale spans the cells' means, widened symmetrically to at least
+    ``resolution`` (:func:`_resolution`): a panel whose means differ by less than
+    that (``resolved`` False) gets nearly one colour, so that the colours never
+    show a difference the intervals or the printed values deny.
+    """
+    finite = grid[np.isfinite(grid)]
+    if not finite.size:
+        return 0.0, 1.0, False
+    lo, hi = float(finite.min()), float(finite.max())
+    resolved = (hi - lo) >= resolution and hi > lo
+    if not resolved:
+        mid, half = 0.5 * (lo + hi), 0.5 * max(resolution, hi - lo, abs(hi) * 1e-12, 1e-300)
+        lo, hi = mid - half, mid + half
+    return lo, hi, resolved
+
+
+def _heatmap_figure(summary, keys: list[str], cols: list[str]):
+    """The heat maps of a two-key grid, one panel per metric column (a bare Figure).
+
+    Each panel has its own colour scale (the columns differ in unit), labelled with
+    the span of the means it shows; a panel whose means differ by less than the
+    resolution (:func:`_resolution`) is drawn in nearly one colour and says so.
+    """
     from matplotlib.figure import Figure
 
     kx, ky = keys[1], keys[0]
     xs = list(dict.fromkeys(summary[kx]))
     ys = list(dict.fromkeys(summary[ky]))
-    fig = Figure(figsize=(5.2 * len(cols), 4.4), layout="constrained")
+    fig = Figure(figsize=(5.2 * len(cols), 4.6), layout="constrained")
     for j, col in enumerate(cols):
         ax = fig.add_subplot(1, len(cols), j + 1)
         s = summary[summary["metric"] == col]
@@ -163,20 +205,35 @@ def _heatmaps(summary, keys: list[str], cols: list[str], folder: Path) -> list[P
             notes[a, b] = (f"{r['mean']:.3g}\n[{r['ci95_low']:.3g}, {r['ci95_high']:.3g}]"
                            + (f"\nfail {100 * r['failure_rate']:.0f} %"
                               if r["failure_rate"] > 0 else ""))
-        im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
+        resolution = _resolution(s["mean"].to_numpy(float), s["ci95_low"].to_numpy(float),
+                                 s["ci95_high"].to_numpy(float))
+        vmin, vmax, resolved = _colour_range(grid, resolution)
+        im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis",
+                       vmin=vmin, vmax=vmax)
+        middle = 0.5 * (vmin + vmax)
         for (a, b), text in notes.items():
             v = grid[a, b]
-            light = math.isfinite(v) and v < np.nanmean(grid)
+            light = math.isfinite(v) and v < middle
             ax.text(b, a, text, ha="center", va="center", fontsize=7,
                     color="white" if light else "black")
         ax.set_xticks(range(len(xs)), [str(x) for x in xs])
         ax.set_yticks(range(len(ys)), [str(y) for y in ys])
         ax.set_xlabel(kx)
         ax.set_ylabel(ky)
-        ax.set_title(f"{col}: mean [95 % CI]", fontsize=9)
-        fig.colorbar(im, ax=ax)
+        finite = grid[np.isfinite(grid)]
+        span = float(finite.max() - finite.min()) if finite.size else math.nan
+        verdict = ("" if resolved else
+                   f"\nno resolved difference: span {span:.2g} < resolution {resolution:.2g}")
+        ax.set_title(f"{col}: mean [95 % CI]{verdict}", fontsize=9)
+        bar = fig.colorbar(im, ax=ax)
+        bar.set_label(f"mean; means span {span:.3g}" if resolved else
+                      f"mean; one colour within {resolution:.2g}", fontsize=8)
+    return fig
+
+
+def _heatmaps(summary, keys: list[str], cols: list[str], folder: Path) -> list[Path]:
     path = folder / f"heatmap-{_base(cols)}.png"
-    _save(fig, path)
+    _save(_heatmap_figure(summary, keys, cols), path)
     return [path]
 
 
