@@ -289,3 +289,33 @@ def test_a_perturbed_table_fails_the_check(tiny_doc):
                                          f"{fam.group(2)} of {2 * int(fam.group(3))}")
     assert any("tracking error says" in p for p in comparison_doc.check(text.replace(line,
                                                                                      pooled)))
+
+
+def test_commands_figure_draws_a_chattering_trace_thin_and_under():
+    """The comparison's command figure: the chattering command under the smooth ones."""
+    from types import SimpleNamespace
+
+    from matplotlib.figure import Figure
+
+    from shiptrack.studies.compare import CHATTER, _colors, commands_figure, roughness
+
+    t = np.linspace(0.0, 10.0, 101)
+    smooth = np.column_stack([np.sin(t), np.cos(t), np.sin(2 * t)]) * 2e5
+    chatter = np.where(np.arange(t.size) % 2 == 0, 1.2e6, -1.2e6)[:, None] * np.ones(3)
+    runs = {"a": SimpleNamespace(t=t, tau=smooth, tau_command=smooth),
+            "b": SimpleNamespace(t=t, tau=chatter, tau_command=chatter)}
+    comp = SimpleNamespace(names=["a", "b"], reference="a", runs=runs)
+    # Independent values: a sign flip every sample steps the whole range each time.
+    assert roughness(chatter[:, 0]) == pytest.approx(1.0)
+    assert roughness(smooth[:, 0]) < CHATTER
+    assert roughness(np.full(5, 3.0)) == 0.0
+    fig = commands_figure(comp, _colors(comp.names, "a"), "title")
+    assert isinstance(fig, Figure)
+    for ax in fig.axes:
+        lines = {line.get_gid(): line for line in ax.get_lines()}
+        assert lines["b"].get_zorder() < lines["a"].get_zorder()
+        assert lines["b"].get_linewidth() < lines["a"].get_linewidth()
+        assert lines["b"].get_alpha() < 1.0 and lines["a"].get_alpha() in (None, 1.0)
+        np.testing.assert_allclose(lines["b"].get_ydata(), chatter[:, 0] / 1e6)
+    labels = [x.get_text() for x in fig.axes[0].get_legend().get_texts()]
+    assert labels == ["a", "b (chatters)"]

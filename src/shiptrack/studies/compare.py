@@ -818,7 +818,7 @@ def write_figures(comp: Comparison, out: Path, prefix: str = "comparison-",
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from shiptrack.sim.plotting import engineering_prefix, label
+    from shiptrack.sim.plotting import label
 
     style = _colors(comp.names, comp.reference)
     seed_note = "" if comp.plan.deterministic else ", seed 0"
@@ -849,24 +849,7 @@ def write_figures(comp: Comparison, out: Path, prefix: str = "comparison-",
     axes[-1].set_xlabel("time (s)")
     save(fig, "errors")
 
-    fig = Figure(figsize=(8, 7))
-    axes = fig.subplots(3, 1, sharex=True)
-    fig.subplots_adjust(left=0.12, right=0.97, bottom=0.08, top=0.94, hspace=0.1)
-    units = (("tau_u", "N"), ("tau_v", "N"), ("tau_r", "N m"))
-    for j, ax in enumerate(axes):
-        cmds = {n: np.asarray(getattr(comp.runs[n], "tau_command", comp.runs[n].tau))
-                for n in comp.names}
-        factor, pre = engineering_prefix(np.concatenate([v[:, j] for v in cmds.values()]))
-        for n in comp.names:
-            c, lw, ls = style[n]
-            ax.plot(comp.runs[n].t, cmds[n][:, j] / factor, ls, color=c, lw=lw * 0.8,
-                    label=label(n))
-        ax.set_ylabel(f"{units[j][0]} commanded ({pre}{units[j][1]})")
-        ax.grid(alpha=0.3)
-    axes[0].legend(loc="upper right", fontsize=7, ncol=2)
-    axes[0].set_title(title, fontsize=9)
-    axes[-1].set_xlabel("time (s)")
-    save(fig, "commands")
+    save(commands_figure(comp, style, title), "commands")
 
     fig = Figure(figsize=(7, 7))
     ax = fig.subplots()
@@ -895,6 +878,67 @@ def write_figures(comp: Comparison, out: Path, prefix: str = "comparison-",
         pareto_figure(comp, path, paths=getattr(comp, "paths", None) or None, dpi=dpi)
         paths.append(path)
     return paths
+
+
+#: A command whose mean step between samples exceeds this fraction of its range
+#: chatters (a wave sampled n times a period steps 2 / n of its range, a tenth at 20
+#: samples a period; one that flips sign every tick steps all of it).
+CHATTER = 0.2
+
+
+def roughness(values: np.ndarray) -> float:
+    """Mean ``|step|`` between samples over the peak-to-peak range (0 for a constant).
+
+    About ``2 / n`` for one period of a smooth wave in ``n`` samples, near 1 for a
+    command that flips between its extremes every sample (see :data:`CHATTER`).
+    """
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    span = float(np.ptp(v)) if v.size > 1 else 0.0
+    return float(np.mean(np.abs(np.diff(v)))) / span if span > 0 else 0.0
+
+
+def commands_figure(comp: Comparison, style: Mapping[str, tuple[str, float, str]],
+                    title: str) -> Any:
+    """The commanded forces and moment of each controller's first seed (a bare Figure).
+
+    Not over-plotted: in each channel the traces are stacked by :func:`roughness`,
+    the smoothest on top, and a chattering one (roughness above :data:`CHATTER`) is
+    drawn thin and translucent under the others, its legend entry marked
+    ``(chatters)``: it would hide every other trace otherwise.
+    """
+    from matplotlib.figure import Figure
+
+    from shiptrack.sim.plotting import engineering_prefix, label
+
+    fig = Figure(figsize=(8, 7))
+    axes = fig.subplots(3, 1, sharex=True)
+    fig.subplots_adjust(left=0.12, right=0.97, bottom=0.08, top=0.94, hspace=0.1)
+    units = (("tau_u", "N"), ("tau_v", "N"), ("tau_r", "N m"))
+    cmds = {n: np.asarray(getattr(comp.runs[n], "tau_command", comp.runs[n].tau))
+            for n in comp.names}
+    for j, ax in enumerate(axes):
+        factor, pre = engineering_prefix(np.concatenate([v[:, j] for v in cmds.values()]))
+        rough = {n: roughness(cmds[n][:, j]) for n in comp.names}
+        order = sorted(comp.names, key=lambda n: -rough[n])  # roughest first, lowest
+        for z, n in enumerate(order):
+            c, lw, ls = style[n]
+            chatters = rough[n] > CHATTER
+            ax.plot(comp.runs[n].t, cmds[n][:, j] / factor, ls, color=c,
+                    lw=0.5 if chatters else lw * 0.8, alpha=0.45 if chatters else 1.0,
+                    zorder=2 + z, label=label(n) + (" (chatters)" if chatters else ""),
+                    gid=n)
+        ax.set_ylabel(f"{units[j][0]} commanded ({pre}{units[j][1]})")
+        ax.grid(alpha=0.3)
+    handles, labels = axes[0].get_legend_handles_labels()
+    by_name = dict(zip([h.get_gid() for h in handles], zip(handles, labels, strict=True),
+                       strict=True))
+    ordered = [by_name[n] for n in comp.names]  # the legend in the controllers' order
+    axes[0].legend([h for h, _ in ordered], [t for _, t in ordered], loc="upper right",
+                   fontsize=7, ncol=2)
+    axes[0].set_title(title, fontsize=9)
+    axes[-1].set_xlabel("time (s)")
+    return fig
 
 
 @dataclass(frozen=True)
