@@ -223,3 +223,26 @@ def test_version_and_python_m_shiptrack():
     out = subprocess.run([sys.executable, "-m", "shiptrack", "scenarios"], capture_output=True,
                          text=True)
     assert out.returncode == 0 and "paper-fig1" in out.stdout
+
+
+def test_settling_text_says_not_settled_for_a_last_moment_entry():
+    from shiptrack.io.report import SETTLED_DWELL, settling_text
+
+    assert SETTLED_DWELL == 0.1
+    assert settling_text(None, 0.0, 200.0) == "not settled"
+    assert settling_text(198.8, 0.0, 200.0) == "not settled (in band from 198.800 s)"
+    assert settling_text(179.0, 0.0, 200.0) == "179.000"  # 21 s in band: a tenth and more
+    assert settling_text(5.5, 0.0, 60.0) == "5.500"
+
+
+def test_run_prints_not_settled_when_the_band_is_entered_at_the_end(tmp_path, capsys):
+    """paper-fig1 settles x at 5.5 s (NOTES): in a 6 s run it is 0.5 s in band, not settled."""
+    code, out, _ = run_cli(capsys, "run", "paper-fig1", "--set", "simulation.t_final=6.0",
+                           "--set", "simulation.output_dt=0.05", "--no-figures",
+                           "--out", str(tmp_path))
+    assert code == 0
+    line = next(x for x in out.splitlines() if "settling time (s)" in x)
+    assert "x not settled (in band from 5.5" in line
+    assert "y 4." in line and "psi 4." in line  # 1.7 s and 2 s of 6 s in band: settled
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["settling_time_s"]["x"] == pytest.approx(5.5, abs=0.2)  # the metric stays

@@ -345,10 +345,11 @@ def _run_with(args: argparse.Namespace, start: float, scenario, out: Path, worke
 
     log.info(f"  vessel {scenario.vessel.name}, {controller_label(scenario)}, "
              f"t_end = {summary['t_end_s']:.6g} s")
-    log.info(
-        "  settling time (s): "
-        + ", ".join(f"{k} {f'{v:.3f}' if v is not None else 'never'}" for k, v in settle.items())
-    )
+    from shiptrack.io.report import settling_text
+
+    t0, t_end = float(result.t[0]), float(summary["t_end_s"])
+    log.info("  settling time (s): "
+             + ", ".join(f"{k} {settling_text(v, t0, t_end)}" for k, v in settle.items()))
     log.info(
         f"  final error: x {e['x_m']:.3e} m, y {e['y_m']:.3e} m, psi {e['psi_rad']:.3e} rad"
     )

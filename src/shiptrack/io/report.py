@@ -15,7 +15,27 @@ from shiptrack.sim import labelled, metrics
 from shiptrack.sim.metrics import settling_time
 from shiptrack.sim.result import SimulationResult
 
-__all__ = ["settling_time", "summarize"]
+__all__ = ["settling_time", "summarize", "settling_text", "SETTLED_DWELL"]
+
+#: Least fraction of the run an error must end inside its band for the run's
+#: printout to call it settled: an error that enters the band at 198.8 s of a
+#: 200 s run was inside it for 1.2 s, and "settled at 198.8 s" would mean "never".
+SETTLED_DWELL = 0.1
+
+
+def settling_text(t_settle: float | None, t_start: float, t_end: float) -> str:
+    """A settling time as ``shiptrack run`` prints it: ``"5.500"`` or ``"not settled"``.
+
+    ``"not settled"`` when the error never ended inside its band (``t_settle`` is
+    ``None``), or entered it for good in the last :data:`SETTLED_DWELL` of the run
+    (``"not settled (in band from 198.800 s)"``).  ``summary.json`` keeps the
+    settling time itself (the metric's definition, :func:`settling_time`).
+    """
+    if t_settle is None or not math.isfinite(t_settle):
+        return "not settled"
+    if t_end - t_settle < SETTLED_DWELL * (t_end - t_start):
+        return f"not settled (in band from {t_settle:.3f} s)"
+    return f"{t_settle:.3f}"
 
 _ERR = ("x_m", "y_m", "psi_rad")
 _TAU = ("tau_u_N", "tau_v_N", "tau_r_Nm")
