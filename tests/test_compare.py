@@ -20,7 +20,7 @@ import pytest
 
 import shiptrack
 from shiptrack.cli import main
-from shiptrack.sim.metrics import evaluate
+from shiptrack.sim.metrics import column_of, display_name, evaluate
 from shiptrack.sim.metrics import names as metric_names
 from shiptrack.studies import comparison_doc
 from shiptrack.studies.compare import (
@@ -225,6 +225,21 @@ def test_the_generator_writes_a_page_its_checker_accepts(tiny_doc):
     assert "![comparison-paper-fig2-pareto](images/comparison-paper-fig2-pareto.png)" in text
     tables = comparison_doc.parse_tables(text)
     assert [t.group for t in tables.values()] == ["output feedback"] * 2 + ["oracles"] * 2
+    # Units are written "N m": the tables and sentences show a metric without its
+    # column's unit suffix (the convention sentence names one column to say so).
+    assert "_N_m" not in text.replace("`rms_tau_late_r_N_m`", "")
+    assert "| `rms_tau_late_r` | N m |" in text
+    assert tables[1].units["rms_tau_late_r_N_m"] == "N m"  # read back as the column
+
+
+def test_display_names_map_back_to_the_columns():
+    assert display_name("rms_tau_late_r_N_m") == "rms_tau_late_r"
+    assert display_name("iae_psi_rad_s") == "iae_psi"
+    for col in metric_names():
+        assert column_of(display_name(col)) == col and column_of(col) == col
+    assert len({display_name(c) for c in metric_names()}) == len(metric_names())
+    with pytest.raises(KeyError, match="not a metric column"):
+        column_of("rms_tau_late_q")
 
 
 def test_the_doc_covers_four_scenarios_at_20_seeds_with_commands():
@@ -261,7 +276,7 @@ def test_a_perturbed_table_fails_the_check(tiny_doc):
     text = tiny_doc
     number, metric, name = _first_win(text)
     tables = comparison_doc.parse_tables(text)
-    cell = tables[int(number)].cells[(name, metric)]
+    cell = tables[int(number)].cells[(name, column_of(metric))]
     # Make the win a loss in the table: every number of the cell negated.
     flipped = re.sub(r"(?<![\de.])([+-])(?=\d)", lambda m: "-" if m.group(1) == "+" else "+",
                      cell)

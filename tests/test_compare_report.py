@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from shiptrack.sim.metrics import display_name
 from shiptrack.studies import compare_report as cr
 from shiptrack.studies import comparison_doc, rules
 from shiptrack.studies.compare import (
@@ -59,7 +60,7 @@ def _page(comp: Comparison) -> str:
 
 def _bullet(text: str, metric: str, table: int) -> str:
     return next(line for line in text.splitlines()
-                if line.startswith(f"- `{metric}` (Table {table}):"))
+                if line.startswith(f"- `{display_name(metric)}` (Table {table}):"))
 
 
 # --------------------------------------------------------------------------- the rules
@@ -151,7 +152,7 @@ def test_largest_loss_breaks_printed_ties_on_the_unrounded_value():
     assert (worst.controller, worst.metric) == ("passive-pd", "peak_tau_u_N")
     [sec] = [s for s in cr.sections(comp.names, "atan-output") if s.paired_table]
     [line] = comparison_doc._summary_lines(comp, diffs, sec, COLS)
-    assert "Largest loss: against `passive-pd` on `peak_tau_u_N` (-90.0 %)." in line
+    assert "Largest loss: against `passive-pd` on `peak_tau_u` (-90.0 %)." in line
     text = _page(comp) + "\n" + line + "\n"
     assert comparison_doc.check(text) == []
     # Naming a loss that is not the largest, even at the printed precision, fails.

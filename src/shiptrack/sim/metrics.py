@@ -194,6 +194,30 @@ def names() -> list[str]:
     return [col for m in METRICS.values() for col in m.columns()]
 
 
+def display_name(column: str) -> str:
+    """A metric column as the reports print it: ``<metric>_<axis>``, the unit apart.
+
+    ``rms_tau_late_r_N_m`` is shown ``rms_tau_late_r`` beside a unit column "N m"
+    (an underscore is no way to write a unit); the column names themselves keep
+    the unit, since stored sweeps and CSV files use them.
+    """
+    for m in METRICS.values():
+        for axis, col in zip(m.axes, m.columns(), strict=True):
+            if col == column:
+                return f"{m.name}_{axis}"
+    raise KeyError(f"{column!r} is not a metric column; valid: {', '.join(names())}")
+
+
+def column_of(text: str) -> str:
+    """The metric column a report names: a column itself, or its :func:`display_name`."""
+    for m in METRICS.values():
+        for axis, col in zip(m.axes, m.columns(), strict=True):
+            if text in (col, f"{m.name}_{axis}"):
+                return col
+    raise KeyError(f"{text!r} is not a metric column or its display name; valid: "
+                   f"{', '.join(names())}")
+
+
 def unit_of(column: str) -> str:
     """The unit of a metric column (``"m s"`` for ``iae_x_m_s``)."""
     for m in METRICS.values():

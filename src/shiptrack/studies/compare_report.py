@@ -101,6 +101,13 @@ def sections(names: Sequence[str], reference: str, first_table: int = 1) -> list
     return out
 
 
+def shown(col: str) -> str:
+    """A metric column as the tables print it (``rms_tau_late_r``; its unit apart)."""
+    from shiptrack.sim.metrics import display_name
+
+    return display_name(col)
+
+
 def unit(col: str) -> str:
     """The display unit of a metric column (``"N m"``)."""
     from shiptrack.sim.metrics import unit_of
@@ -149,7 +156,7 @@ def metrics_table(comp: Any, stats, names: Sequence[str], columns: Sequence[str]
             if r.n < r.runs_ok and math.isfinite(r.lo):
                 cell += f" (n = {r.n})"
             cells.append(cell)
-        lines.append(f"| `{col}` | {unit(col)} | {window_text(col, comp.transient)} | "
+        lines.append(f"| `{shown(col)}` | {unit(col)} | {window_text(col, comp.transient)} | "
                      + " | ".join(cells) + " |")
     return lines
 
@@ -196,7 +203,7 @@ def paired_table(comp: Any, diffs, others: Sequence[str], columns: Sequence[str]
             elif not math.isfinite(r.lo):
                 cell += " (n = 1)"
             cells.append(cell + f" ({_effect(r, col)})")
-        lines.append(f"| `{col}` | {unit(col)} | {window_text(col, comp.transient)} | "
+        lines.append(f"| `{shown(col)}` | {unit(col)} | {window_text(col, comp.transient)} | "
                      + " | ".join(cells) + " |")
     return lines
 
@@ -231,7 +238,7 @@ def verdict_lines(comp: Any, diffs, section: Section, columns: Sequence[str]) ->
             parts.append(f"loses against {', '.join(groups['loss'])}")
         if groups["tie"]:
             parts.append(f"shows no clear difference from {', '.join(groups['tie'])}")
-        lines.append(f"- `{col}` ({cite}): {ref} " + "; ".join(parts) + ".")
+        lines.append(f"- `{shown(col)}` ({cite}): {ref} " + "; ".join(parts) + ".")
     total = sum(tally.values())
     lines.append(f"- Count ({cite}): of {total} comparisons, {ref} wins {tally['win']}, "
                  f"loses {tally['loss']}, no clear difference in {tally['tie']}.")
@@ -291,7 +298,9 @@ def convention_text(comp: Any) -> str:
         f"side of {rules.MIN_EFFECT_PCT:g} % it lies (+0.96 % is no clear difference).  "
         f"The window column says which samples a metric reads: `t ≥ T s`, after the "
         f"transient (report.transient; the RMS errors and the `*_late` force metrics), or "
-        f"the whole run (the IAE, and `peak_tau_*`, the whole-run peak force).  The "
+        f"the whole run (the IAE, and `peak_tau_*`, the whole-run peak force).  A metric "
+        f"is named by its measure and axis, its unit in the unit column; its column in "
+        f"`comparison.csv` adds the unit (`rms_tau_late_r` is `rms_tau_late_r_N_m`).  The "
         f"largest win and loss compare percentages only."
         + ("  The scenario has no randomness: each controller ran once, and the numbers "
            "are exact (no interval)." if comp.plan.deterministic else ""))

@@ -69,7 +69,7 @@ def _summary_lines(comp, diffs, section, columns: Sequence[str]) -> list[str]:
     reference is above the floor: a tie at the printed precision goes to the larger
     unrounded value, never to a name.
     """
-    from shiptrack.studies.compare_report import _effect, kind_of, largest
+    from shiptrack.studies.compare_report import _effect, kind_of, largest, shown
 
     ref = comp.reference
     table = diffs[diffs["metric"].isin(list(columns))
@@ -87,7 +87,7 @@ def _summary_lines(comp, diffs, section, columns: Sequence[str]) -> list[str]:
     for kind in ("win", "loss"):
         best = largest(table, columns, kind)
         if best is not None:
-            text += (f"  Largest {kind}: against `{best.controller}` on `{best.metric}` "
+            text += (f"  Largest {kind}: against `{best.controller}` on `{shown(best.metric)}` "
                      f"({_effect(best, best.metric)}).")
     return [text]
 
@@ -231,6 +231,17 @@ _ROW = re.compile(r"^\| `([^`]+)` \| ([^|]+) \| ([^|]+) \|(.*)\|$")
 _FAILED = re.compile(r"^(\d+) of (\d+) \(([\d.e+-]+) %\)$")
 
 
+def _column(text: str) -> str:
+    """The metric column a page names (its display name, or the column of older pages);
+    an unknown name is kept as it is, for the checks to report."""
+    from shiptrack.sim.metrics import column_of
+
+    try:
+        return column_of(text)
+    except KeyError:
+        return text
+
+
 def parse_tables(text: str) -> dict[int, Table]:
     """Every captioned table of a comparison document, by number."""
     lines = text.splitlines()
@@ -267,7 +278,7 @@ def parse_tables(text: str) -> dict[int, Table]:
                 r = _ROW.match(row)
                 if r is None:
                     raise ValueError(f"Table {table.number}: cannot read the row {row!r}")
-                metric = r.group(1)
+                metric = _column(r.group(1))
                 table.units[metric] = r.group(2).strip()
                 table.windows[metric] = r.group(3).strip()
                 for name, c in zip(table.columns, cells[3:], strict=True):
@@ -499,7 +510,7 @@ def _check_bullet(m: re.Match, tables: dict[int, Table],
                   judged: dict[int, dict[tuple[str, str], str]]) -> list[str]:
     """Problems of one per-metric verdict sentence."""
     t = tables.get(int(m.group("t")))
-    metric, ref = m.group("metric"), m.group("ref")
+    metric, ref = _column(m.group("metric")), m.group("ref")
     where = f"Table {m.group('t')}, {metric}"
     if t is None or t.kind != "paired":
         return [f"{where}: cites no paired-differences table"]
@@ -574,7 +585,7 @@ def _check_summary(m: re.Match, tables: dict[int, Table],
                                 "percentage")
             continue
         best = max(sign * c.pct for c in cands.values())
-        named = cands.get((m.group(name), m.group(metric)))
+        named = cands.get((m.group(name), _column(m.group(metric) or "")))
         # A tie at the printed precision may go either way: the generator breaks it
         # on the unrounded numbers, which the page does not print.
         if named is None or sign * named.pct != best or m.group(pct) != named.effect:
