@@ -484,3 +484,41 @@ def test_heat_map_colours_show_only_resolved_differences():
     assert "no resolved" not in ax.get_title()
     bar = sharp.axes[1]
     assert bar.get_ylabel() == "mean; means span 1.5"
+
+
+def _doc_script() -> str:
+    """The Python block of docs/sweeps.md's introduction (the first python block)."""
+    return re.findall(r"```python\n(.*?)```", DOC.read_text(), re.S)[0]
+
+
+def _run_script(folder: Path, script: str) -> subprocess.CompletedProcess:
+    example = next(b for b in re.findall(r"```toml\n(.*?)```", DOC.read_text(), re.S)
+                   if b.startswith("# example"))
+    (folder / "spec.toml").write_text(example)
+    (folder / "sweep_example.py").write_text(script)
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    return subprocess.run([sys.executable, "sweep_example.py"], cwd=folder, env=env,
+                          capture_output=True, text=True, timeout=600)
+
+
+def test_docs_python_example_runs_as_a_script_and_without_the_guard_says_why(tmp_path):
+    """docs/sweeps.md's script, as given, with the spec it names; unguarded: the cause."""
+    script = _doc_script()
+    assert 'if __name__ == "__main__":' in script and "spec.toml" in script
+    assert "of the issue" not in DOC.read_text()
+    good = tmp_path / "good"
+    good.mkdir()
+    done = _run_script(good, script)
+    assert done.returncode == 0, done.stderr
+    assert "controller.k2" in done.stdout and "gnss.noise_std" in done.stdout
+    assert len(sweep.load(good / "out" / "sweep")) == 12
+    # The same lines without the guard: the workers import the script and would sweep
+    # again; they stop naming the guard, not a folder "written by another run".
+    body = script.split('if __name__ == "__main__":\n', 1)
+    unguarded = body[0] + "".join(line[4:] + "\n" for line in body[1].splitlines())
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    failed = _run_script(bad, unguarded)
+    assert failed.returncode != 0
+    assert 'if __name__ == "__main__":' in failed.stderr
+    assert "being written by another" not in failed.stderr

@@ -971,6 +971,7 @@ def run(spec: str | os.PathLike[str] | Mapping[str, Any], out: str | os.PathLike
     """
     from shiptrack.io.output import FolderBusy, lock_folder
 
+    _refuse_in_worker_bootstrap()
     sweep = expand(spec)
     out = Path(out)
     cores = _cores()
@@ -986,6 +987,27 @@ def run(spec: str | os.PathLike[str] | Mapping[str, Any], out: str | os.PathLike
             return _run_locked(sweep, out, workers or 1, cores, scheduler, resume, progress)
     except FolderBusy as exc:
         raise ScenarioError("--out", str(exc)) from None
+
+
+#: What a script needs so that the workers (which import it) do not sweep again.
+GUARD_ADVICE = ('guard the script\'s top level with `if __name__ == "__main__":` '
+                "(docs/sweeps.md, In Python)")
+
+
+def _refuse_in_worker_bootstrap() -> None:
+    """Refuse a sweep started while a spawned worker imports the main script.
+
+    The local workers are started with multiprocessing's ``spawn``: each imports
+    the parent's main script first.  A script without the ``__main__`` guard would
+    start the sweep again in every worker (and find the folder locked by its own
+    parent); this names the cause instead.
+    """
+    import multiprocessing
+
+    if getattr(multiprocessing.current_process(), "_inheriting", False):
+        raise RuntimeError("shiptrack.sweep.run was called while a sweep worker process was "
+                           "importing the main script (the workers import it to start): "
+                           + GUARD_ADVICE)
 
 
 def _run_locked(sweep: Sweep, out: Path, workers: int, cores: int, scheduler: str | None,
@@ -1017,7 +1039,7 @@ def _run_locked(sweep: Sweep, out: Path, workers: int, cores: int, scheduler: st
                   else _null_bar()) as hook:
                 for fut in executor.as_completed(list(futures)):
                     c = futures[fut]
-                    result = fut.result()
+                    result = _result(fut)
                     _commit(out, sweep, c, result, {r.run_id: r for r in chunk_runs[c]})
                     ran += len(result["rows"])
                     failed += sum(r["status"] != "ok" for r in result["rows"])
@@ -1029,6 +1051,18 @@ def _run_locked(sweep: Sweep, out: Path, workers: int, cores: int, scheduler: st
     return {"runs": sweep.n_runs, "ran": ran, "skipped": skipped, "failed": failed,
             "wall_s": wall, "runs_per_s": ran / wall if wall > 0 and ran else 0.0,
             "out": str(out)}
+
+
+def _result(fut: Any) -> dict[str, Any]:
+    """A chunk's result; a worker that died starting says what usually causes it."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    try:
+        return fut.result()
+    except BrokenProcessPool as exc:
+        raise RuntimeError(f"a sweep worker process died ({exc}); if the sweep was started "
+                           f"from a script, {GUARD_ADVICE}; the worker's own error, if any, "
+                           "is printed above") from None
 
 
 @contextlib.contextmanager
