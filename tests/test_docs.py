@@ -240,3 +240,25 @@ def test_the_off_curve_work_precision_point_is_named():
     f = {x["rtol"]: x["min_s"] for x in case["curves"]["fast"]}
     sec = _subsection(DOCS / "performance.md", "### Work-precision")
     assert f"{1e3 * f[1e-11]:.2f} ms, more than the {1e3 * f[1e-12]:.2f} ms at 1e-12" in sec
+
+
+def test_realism_not_modelled_list_matches_the_observers():
+    """docs/realism.md, Not modelled: the observers and the passive wave filter exist (for
+    the baselines); what is not modelled is an observer in front of the atan law."""
+    from shiptrack import load_scenario
+    from shiptrack.io.schema import ScenarioError
+
+    text = (DOCS / "realism.md").read_text()
+    listed = text.split("## Not modelled", 1)[1]
+    assert "a wave filter or observer in front of the controller" not in listed
+    assert "observer in front of the paper's law" in listed
+    for observer in ("passive", "ekf", "high-gain"):
+        sc = load_scenario("realistic-monohull", {"controller.type": "pd",
+                                                   "observer.type": observer})
+        assert sc.sampled.observer is not None
+    wave = load_scenario("realistic-monohull", {"controller.type": "pd",
+                                                "observer.type": "passive",
+                                                "observer.wave_filter": True})
+    assert wave.config["observer.wave_filter"] is True
+    with pytest.raises(ScenarioError, match="observer.type"):
+        load_scenario("realistic-monohull", {"observer.type": "passive"})  # atan
