@@ -51,6 +51,12 @@ def test_quickstart_examples_run(tmp_path, monkeypatch, capsys):
     assert "SimulationResult('paper-fig1', status='ok'" in out
     assert "filter_singular" in out
     assert "controller.k2: expected a number" in out
+    # The error messages the page quotes are what the code prints ("..." elides).
+    quoted = re.findall(r"print\((?:bad\.message|err)\)\s+# (.*)", "".join(blocks))
+    assert len(quoted) == 2
+    for quote in quoted:
+        fragments = [f.strip() for f in quote.split("...") if f.strip()]
+        assert fragments and all(f in out for f in fragments), (quote, out)
     assert (tmp_path / "errors.png").exists()
     settle = namespace["summary"]["settling_time_s"]
     assert settle["x"] == pytest.approx(5.53, abs=0.02)
