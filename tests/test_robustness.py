@@ -139,6 +139,15 @@ def test_quick_runs_end_to_end_and_resumes(tmp_path, capsys):
     assert main(args) == 0
     text = out.read_text()
     assert "`shiptrack robustness --quick --out " in text
+    # The page names the --work folder the sweeps ran into, and the quick runs' length.
+    assert f"--work {work}`" in text and f"`{work.as_posix()}/<table>/`" in text
+    assert "out/robustness/<table>" not in text
+    tables = rob.parse_tables(text)
+    assert tables["monohull-thrust-limits"].t_final == 8.0  # rob._QUICK_SET
+    assert rob._t_final("monohull-thrust-limits", tables) == 8.0
+    assert rob._t_final("monohull-thrust-limits") == 120.0  # the shipped spec
+    assert set(re.findall(r"of the ([\d.]+) s run", text)) <= {"8"}
+    assert "of 120 s" not in text and "of the 120 s run" not in text
     for stem in rob.QUICK:
         assert f"#### {rob.TABLES[stem]}" in text
         assert (work / stem / "manifest.json").exists()

@@ -173,6 +173,8 @@ class Table:
     rows: dict[float, dict[str, Cell]] = field(default_factory=dict)
     ok: dict[float, tuple[int, int]] = field(default_factory=dict)
     failed: dict[float, str] = field(default_factory=dict)
+    #: The run length its spec sentence states (``simulation.t_final``), s; None if none.
+    t_final: float | None = None
 
     @property
     def gains(self) -> list[float]:
@@ -438,19 +440,24 @@ def _saturation(tables: Tables) -> Iterable[Finding]:
     gains = tables[t].gains
     lo, hi = gains[0], gains[-1]
     cites = (Ref(t, lo, "sat_u"), Ref(t, hi, "sat_u"), Ref(t, lo, "sat_r"), Ref(t, hi, "sat_r"))
+    length = _t_final(t, tables)
     f = Finding(
         "High gain sits on the limits",
-        f"The surge command is saturated {{0}} of the {_t_final(t):g} s run at k2 = {_g(lo)} "
+        f"The surge command is saturated {{0}} of the {length:g} s run at k2 = {_g(lo)} "
         f"and {{1}} at {_g(hi)}; the yaw command {{2}} and {{3}}.",
-        cites, (Claim(cites[0], "<", cites[1]), Claim(cites[2], "<=", _t_final(t)),
-                Claim(cites[3], "<=", _t_final(t))))
+        cites, (Claim(cites[0], "<", cites[1]), Claim(cites[2], "<=", length),
+                Claim(cites[3], "<=", length)))
     if f.holds(tables):
         yield f
 
 
-def _t_final(stem: str) -> float:
+def _t_final(stem: str, tables: Tables | None = None) -> float:
+    """The run length of table ``stem``: the one its page states (a ``--quick`` page's
+    short runs), else that of the shipped spec."""
     from shiptrack.io.scenario import load_scenario
 
+    if tables is not None and stem in tables and tables[stem].t_final is not None:
+        return float(tables[stem].t_final)
     s = spec(stem)
     return float(load_scenario(s["base"], s.get("set", {})).options.t_final)
 
@@ -518,7 +525,7 @@ def _beam_current(tables: Tables) -> Iterable[Finding]:
         f"{d22 * speed / 1e3:.3g} kN` of sway force against a {limit / 1e3:.3g} kN thruster. "
         f"At every swept gain the cross-track RMS error is at least {_num(floor_y)} m "
         f"(least at k2 = {_g(least_y)}: {{0}}) and sway is saturated at least "
-        f"{_num(floor_v)} s of {_t_final(t):g} s (least at k2 = {_g(least_v)}: {{1}}).",
+        f"{_num(floor_v)} s of {_t_final(t, tables):g} s (least at k2 = {_g(least_v)}: {{1}}).",
         cites, tuple(Claim(Ref(t, k, "y"), ">=", floor_y) for k in gains)
         + tuple(Claim(Ref(t, k, "sat_v"), ">=", floor_v) for k in gains)
         + ((Claim(cites[0], ">=", 1.0),) if d22 * speed > limit else ()))
@@ -651,13 +658,14 @@ def _failed_sentence(table: Table) -> str:
 
 
 def render(tables: Tables, quick: bool, wall: float | None, command: str,
-           finished: int | None = None) -> str:
-    """The page: intro, findings generated from ``tables``, the tables."""
+           finished: int | None = None, work: str | Path = "out/robustness") -> str:
+    """The page: intro, findings generated from ``tables``, the tables (``work``: the
+    folder the sweeps ran into, as the page names it)."""
     all_specs = specs(quick)
     lines = [INTRO.rstrip(), ""]
     took = f" in {wall:.0f} s on {_cores()} cores" if wall is not None else ""
     lines += [f"This page is generated: `{command}`{took} (runs the sweeps into "
-              "`out/robustness/<table>/`, resumable, then renders).", ""]
+              f"`{Path(work).as_posix()}/<table>/`, resumable, then renders).", ""]
     if finished is not None:
         lines += [f"**Interrupted (Ctrl-C): {finished} of {len(all_specs)} tables finished; "
                   "the page below holds only those.  Run the same command again to "
@@ -708,6 +716,8 @@ def parse_tables(text: str) -> Tables:
             table.ok[k2] = (n - failed, n)
             table.rows[k2] = {_HEADER_KEY[h]: _parse_cell(c)
                               for h, c in zip(header[2:], cells[2:], strict=True) if c != "n/a"}
+        length = re.search(r"`simulation\.t_final=([^`]+)`", body)
+        table.t_final = float(length.group(1)) if length else None
         note = re.search(r"^Runs failed \(left out of the means\): (.*)\.$", body, flags=re.M)
         for part in (note.group(1).split("; k2 = ") if note else []):
             k2_text, _, rest = part.removeprefix("k2 = ").partition(": ")
@@ -763,9 +773,9 @@ def main_robustness(quick: bool, out: str | None, workers: int | None = None,
     interrupted), then ``KeyboardInterrupt`` is raised (exit 130); the interrupted
     table's committed chunks stay in ``work`` for the next run.
     """
-    work = work or ("out/robustness-quick" if quick else "out/robustness")
     command = "shiptrack robustness" + (" --quick" if quick else "") + (
-        f" --out {out}" if out else "")
+        f" --out {out}" if out else "") + (f" --work {work}" if work else "")
+    work = work or ("out/robustness-quick" if quick else "out/robustness")
     start = time.perf_counter()
     finished: dict[str, Table] = {}
 
@@ -779,7 +789,7 @@ def main_robustness(quick: bool, out: str | None, workers: int | None = None,
         interrupted = True
     wall = time.perf_counter() - start
     text = render(finished, quick, None if interrupted else wall, command,
-                  len(finished) if interrupted else None)
+                  len(finished) if interrupted else None, work)
     print(text, end="")
     if out:
         from shiptrack.io.output import atomic_write
