@@ -198,7 +198,22 @@ def test_unwritable_out_fails_before_simulating(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(engine, "simulate", boom)
     (tmp_path / "file").write_text("")
     code, _, err = _run(["run", "paper-fig1", "--out", str(tmp_path / "file" / "sub")], capsys)
-    assert code == 2 and "--out" in err and "Traceback" not in err
+    # An I/O failure: exit 3 (README), one line naming the path and --out.
+    assert code == 3 and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert f"{tmp_path / 'file' / 'sub'}: --out: cannot write there: Not a directory" in err
+    # A folder it may not write (permission; root ignores chmod, so the probe is refused).
+    import errno
+
+    real = Path.write_bytes
+
+    def refuse(self, data):
+        if self.name.startswith(".write-test-"):
+            raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(self))
+        return real(self, data)
+
+    monkeypatch.setattr(Path, "write_bytes", refuse)
+    code, _, err = _run(["run", "paper-fig1", "--out", str(tmp_path / "ro")], capsys)
+    assert code == 3 and "--out: cannot write there: Permission denied" in err
 
 
 def test_quiet_prints_nothing_and_help_on_every_subcommand(tmp_path, capsys):

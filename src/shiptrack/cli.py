@@ -266,7 +266,8 @@ def _source(arg: str) -> tuple[str, str]:
 
 
 def _prepare_out(out: Path, source: str, force: bool) -> None:
-    """Check ``out`` before simulating: ours to overwrite, and writable."""
+    """Check ``out`` before simulating: ours to overwrite (else ScenarioError, exit 2),
+    and writable (else OSError naming it, exit 3: an I/O failure)."""
     from shiptrack.io.output import LOCK, MARKER, read_marker
     from shiptrack.io.schema import ScenarioError
 
@@ -287,8 +288,9 @@ def _prepare_out(out: Path, source: str, force: bool) -> None:
         probe = out / f".write-test-{os.getpid()}"
         probe.write_bytes(b"")
         probe.unlink()
-    except OSError as exc:
-        raise ScenarioError("--out", f"cannot write to {out}: {exc.strerror}") from None
+    except OSError as exc:  # an I/O failure (exit 3, README), not bad input
+        raise OSError(exc.errno, f"--out: cannot write there: {exc.strerror or exc}",
+                      str(out)) from None
 
 
 def _run(args: argparse.Namespace) -> int:
