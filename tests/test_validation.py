@@ -483,3 +483,25 @@ def test_a_key_with_control_characters_is_named_on_one_line(capsys, tmp_path):
     assert main(["run", str(path), "--out", str(tmp_path / "o"), "--no-figures"]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "\\n" in err
+
+
+def test_unknown_key_suggests_the_nearest(tmp_path):
+    """An unknown key names the nearest valid one (difflib), wherever it is given."""
+    from shiptrack.io.schema import did_you_mean
+    from shiptrack.studies import sweep
+
+    with pytest.raises(ScenarioError, match=r"unknown key 'controller\.k3' \(did you mean "
+                                            r"'controller\.k2'\?\); valid keys in \[controller\]"):
+        load_scenario("paper-fig1", {"controller.k3": 1.0})
+    with pytest.raises(ScenarioError, match=r"\(did you mean 'gnss\.noise_std'\?\)"):
+        load_scenario("realistic-monohull", ["gnss.noise=0.1"])
+    path = tmp_path / "s.toml"
+    path.write_text('[simulation]\nengin = "fast"\n')
+    with pytest.raises(ScenarioError, match=r"\(did you mean 'simulation\.engine'\?\)"):
+        load_scenario(path)
+    spec = tmp_path / "spec.toml"
+    spec.write_text('base = "paper-fig1"\n[grid]\n"controler.k2" = [-1.0, -2.0]\n')
+    with pytest.raises(ScenarioError, match=r"unknown scenario key 'controler\.k2' \(did you "
+                                            r"mean 'controller\.k2'\?\)"):
+        sweep.expand(spec)
+    assert did_you_mean("foo.bar") == ""  # nothing near: no guess

@@ -41,6 +41,7 @@ from shiptrack.io.schema import (
     WAVE_COMPONENTS,
     ScenarioError,
     check_value,
+    did_you_mean,
     is_param_key,
     show,
 )
@@ -342,7 +343,7 @@ def _unknown_key_hint(key: str) -> str:
     same = sorted(k for k in KEYS if k.startswith(section + "."))
     valid = ", ".join(same) if same else ", ".join(sorted({k.split(".")[0] for k in KEYS}))
     where = f" in [{section}]" if same else " sections"
-    return f"unknown key {key!r}; valid keys{where}: {valid}"
+    return f"unknown key {key!r}{did_you_mean(key)}; valid keys{where}: {valid}"
 
 
 def _flatten(data: dict[str, Any], where: str) -> dict[str, Any]:

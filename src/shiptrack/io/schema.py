@@ -24,7 +24,8 @@ from shiptrack.sim.options import (
 )
 from shiptrack.world.disturbance import MAX_SEGMENTS
 
-__all__ = ["Key", "KEYS", "ScenarioError", "param_key", "is_param_key", "PARAM_SECTIONS",
+__all__ = ["Key", "KEYS", "ScenarioError", "did_you_mean", "param_key", "is_param_key",
+           "PARAM_SECTIONS",
            "check_value", "show", "plain", "LIMITS",
            "limits_markdown", "MAX_FILE_BYTES", "MAX_DEPTH", "MAX_STRING", "MAX_NAME",
            "MAX_TICKS", "MAX_SENSOR_SAMPLES", "MAX_SEA_WORK", "MAX_INT"]
@@ -604,3 +605,22 @@ def markdown_table() -> str:
             f"{key.valid()} | {key.doc} |"
         )
     return "\n".join(lines) + "\n"
+
+
+def did_you_mean(key: str) -> str:
+    """``" (did you mean 'controller.k2'?)"`` for the nearest scenario key, or ``""``.
+
+    The nearest by :func:`difflib.get_close_matches` (ratio at least 0.6), over the
+    whole keys (``controller.k3`` gives ``controller.k2``) and, failing that, over
+    the names within the same section (``gnss.noise`` gives ``gnss.noise_std``).
+    """
+    import difflib
+
+    text = str(key)[:200]
+    best = difflib.get_close_matches(text, list(KEYS), n=1, cutoff=0.6)
+    if not best and "." in text:
+        section, name = text.split(".", 1)
+        names = [k.split(".", 1)[1] for k in KEYS if k.startswith(section + ".")]
+        near = difflib.get_close_matches(name, names, n=1, cutoff=0.6)
+        best = [f"{section}.{near[0]}"] if near else []
+    return f" (did you mean {best[0]!r}?)" if best else ""

@@ -46,7 +46,7 @@ from typing import Any
 import numpy as np
 
 from shiptrack.atomic import atomic_write
-from shiptrack.io.schema import KEYS, ScenarioError, is_param_key, show
+from shiptrack.io.schema import KEYS, ScenarioError, did_you_mean, is_param_key, show
 from shiptrack.progress import bar
 
 __all__ = [
@@ -224,7 +224,7 @@ def _check_scenario_key(key: str, where: str) -> None:
         same = sorted(k for k in KEYS if k.startswith(section + "."))
         hint = (f"valid keys in [{section}]: {', '.join(same)}" if same else
                 f"valid sections: {', '.join(sorted({k.split('.')[0] for k in KEYS}))}")
-        raise ScenarioError(where, f"unknown scenario key {key!r}; {hint}")
+        raise ScenarioError(where, f"unknown scenario key {key!r}{did_you_mean(key)}; {hint}")
 
 
 def _is_int(x: Any) -> bool:
