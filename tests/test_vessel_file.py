@@ -112,9 +112,32 @@ def test_vessel_file_and_vessel_preset_together_name_the_key(tmp_path):
     scenario.write_text(text)
     with pytest.raises(ScenarioError, match=r"^vessel\.file: .*vessel\.preset.*not both"):
         load_scenario(scenario)
-    # a built-in names its preset, so --set vessel.file on it is the same error
+    # Both given as overrides: the same error.
     with pytest.raises(ScenarioError, match=r"^vessel\.file: .*not both"):
-        load_scenario("paper-fig1", [f'vessel.file="{tmp_path / "my_ship.toml"}"'])
+        load_scenario("paper-fig1", [f'vessel.file="{tmp_path / "my_ship.toml"}"',
+                                     'vessel.preset="cybership2"'])
+
+
+def test_vessel_file_override_replaces_a_builtin_preset(tmp_path, capsys):
+    """issue 23: --set vessel.file on a built-in (which names a preset) runs that file."""
+    _write_example(tmp_path)
+    ship = tmp_path / "my_ship.toml"
+    sc = load_scenario("paper-fig1", [f'vessel.file="{ship}"'])
+    mine = lib.load_file(ship).vessel()
+    assert sc.vessel.name == "my-workboat" and sc.config["vessel.preset"] == ""
+    np.testing.assert_array_equal(sc.vessel.M, mine.M)
+    np.testing.assert_array_equal(sc.vessel.D, mine.D)
+    assert sc.vessel.source == lib.load_file(ship).vessel().source
+    # ... and vessel.preset as an override replaces a file's vessel.file.
+    scenario = _write_example(tmp_path)
+    back = load_scenario(scenario, ['vessel.preset="cybership2"'])
+    assert back.vessel.name == "cybership2" and back.config["vessel.file"] == ""
+    # The command line does the same.
+    code = main(["run", "paper-fig1", "--set", f'vessel.file="{ship}"', "--set",
+                 "simulation.t_final=0.5", "--no-figures", "--out", str(tmp_path / "o")])
+    assert code == 0
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["vessel"]["name"] == "my-workboat"
 
 
 def test_vessel_m_still_overrides_a_file_vessel(tmp_path):

@@ -393,7 +393,9 @@ def load_scenario(
         (a regular UTF-8 file of at most 1 MB: :func:`read_toml_file`).
     overrides : dict or list of str, optional
         ``{"controller.k2": -10.0}`` or ``["controller.k2=-10"]`` (each exactly one
-        TOML value).  Values may be numpy scalars, tuples or arrays too.
+        TOML value).  Values may be numpy scalars, tuples or arrays too.  An
+        override of ``vessel.file`` replaces the source's ``vessel.preset`` (and one
+        of ``vessel.preset`` its ``vessel.file``); both in the overrides is an error.
 
     Raises
     ------
@@ -431,6 +433,11 @@ def load_scenario(
         if key not in KEYS and not is_param_key(key):
             raise ScenarioError(_label(key), _unknown_key_hint(key))
         flat[key] = value
+    # An override of the vessel's source replaces the file's: --set vessel.file=... on a
+    # scenario with a preset runs that file (and vessel.preset=... a file's vessel).
+    for key, other in (("vessel.file", "vessel.preset"), ("vessel.preset", "vessel.file")):
+        if key in extra and other not in extra and extra[key] not in ("", None):
+            flat.pop(other, None)
     if "meta.name" not in flat and str(source) in builtin_names():
         flat["meta.name"] = str(source)
     return scenario_from_dict(flat)
