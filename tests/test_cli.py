@@ -246,3 +246,34 @@ def test_run_prints_not_settled_when_the_band_is_entered_at_the_end(tmp_path, ca
     assert "y 4." in line and "psi 4." in line  # 1.7 s and 2 s of 6 s in band: settled
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["settling_time_s"]["x"] == pytest.approx(5.5, abs=0.2)  # the metric stays
+
+
+def test_engine_flag_sets_simulation_engine(tmp_path, capsys):
+    """--engine E is the key simulation.engine = E, on run (and compare, design, tune)."""
+    from shiptrack.cli import _apply_engine, _build_parser
+
+    short = ["--set", "simulation.t_final=0.5", "--no-figures"]
+    code, out, _ = run_cli(capsys, "run", "paper-fig1", *short, "--engine", "reference",
+                           "--out", str(tmp_path / "r"))
+    assert code == 0
+    summary = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert summary["scenario"]["simulation.engine"] == "reference"
+    assert summary["engine"].startswith("reference (scipy")
+    code, _, _ = run_cli(capsys, "run", "paper-fig1", *short, "--engine", "fast",
+                         "--out", str(tmp_path / "f"))
+    assert code == 0
+    summary = json.loads((tmp_path / "f" / "summary.json").read_text())
+    assert summary["engine"] == "compiled Radau IIA (fast path)"
+    # Disagreeing with --set simulation.engine: exit 2 naming both.
+    code, _, err = run_cli(capsys, "run", "paper-fig1", *short, "--engine", "fast", "--set",
+                           'simulation.engine="reference"', "--out", str(tmp_path / "x"))
+    assert code == 2 and "--engine: 'fast' and --set simulation.engine='reference'" in err
+    with pytest.raises(SystemExit) as exc:
+        main(["run", "paper-fig1", "--engine", "compiled"])
+    assert exc.value.code == 2 and "invalid choice: 'compiled'" in capsys.readouterr().err
+    for argv in (["compare", "paper-fig1", "--controllers", "atan-output", "--out", "o"],
+                 ["design", "paper-fig1", "--out", "o"],
+                 ["tune", "paper-fig1", "--controller", "pd", "--out", "o"]):
+        args = _build_parser().parse_args([*argv, "--engine", "reference"])
+        _apply_engine(args)
+        assert args.overrides == ['simulation.engine="reference"']

@@ -42,6 +42,33 @@ def _common() -> argparse.ArgumentParser:
     return common
 
 
+def _engine_flag(parser: argparse.ArgumentParser) -> None:
+    """``--engine``: the ``simulation.engine`` key of every run (see :func:`_apply_engine`)."""
+    from shiptrack.sim.options import ENGINES
+
+    parser.add_argument("--engine", choices=ENGINES, default=None,
+                        help="the engine of every run, the key simulation.engine: 'fast' the "
+                        "compiled path, 'reference' the readable scipy loop, 'auto' (the "
+                        "default) the compiled path where it covers the scenario")
+
+
+def _apply_engine(args: argparse.Namespace) -> None:
+    """Turn ``--engine E`` into the override ``simulation.engine="E"`` (a different
+    ``--set simulation.engine=...`` beside it is an error naming both)."""
+    engine = getattr(args, "engine", None)
+    if engine is None:
+        return
+    from shiptrack.io.scenario import parse_override
+    from shiptrack.io.schema import ScenarioError
+
+    for text in args.overrides:
+        key, value = parse_override(text)
+        if key == "simulation.engine" and value != engine:
+            raise ScenarioError("--engine", f"{engine!r} and --set simulation.engine={value!r} "
+                                "disagree; give one")
+    args.overrides.append(f'simulation.engine="{engine}"')
+
+
 def _build_parser() -> argparse.ArgumentParser:
     common = _common()
     parser = _Parser(
@@ -80,6 +107,7 @@ def _build_parser() -> argparse.ArgumentParser:
                      help="overwrite an output folder written from another scenario, or not "
                      "by shiptrack")
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    _engine_flag(run)
     command("compile", "compile the fast paths into numba's cache now",
             "About 12 s for the continuous loop and 20-30 s for the sampled-data loop, once "
             "per install; otherwise the first run that needs it compiles it in the "
@@ -166,6 +194,7 @@ def _build_parser() -> argparse.ArgumentParser:
                       "a small budget: 2 tuning and 4 held-out seeds, grid 4, 2 refinement "
                       "evaluations per parameter; NMPC keeps its nmpc.* weights)")
     cmp_.add_argument("--out", type=Path, required=True, help="output directory")
+    _engine_flag(cmp_)
     cmp_.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     des = command("design", "choose k2 (and a sampled scenario's controller rate) by a stated cost",
                   "Writes design.json (certified_k2_max, empirical_k2_max, recommended_k2 with "
@@ -177,6 +206,7 @@ def _build_parser() -> argparse.ArgumentParser:
     des.add_argument("--set", dest="overrides", action="append", default=[],
                      metavar="KEY=VALUE", help="override a key on every run, as in 'shiptrack run'")
     des.add_argument("--out", type=Path, required=True, help="output directory")
+    _engine_flag(des)
     des.add_argument("--seeds", type=int, default=6, metavar="N",
                      help="tuning seeds per gain (default 6)")
     des.add_argument("--held-out", type=int, default=12, metavar="N",
@@ -201,6 +231,7 @@ def _build_parser() -> argparse.ArgumentParser:
     tun.add_argument("--set", dest="overrides", action="append", default=[],
                      metavar="KEY=VALUE", help="override a key on every run, as in 'shiptrack run'")
     tun.add_argument("--out", type=Path, required=True, help="output directory")
+    _engine_flag(tun)
     tun.add_argument("--seeds", type=int, default=4, metavar="N",
                      help="tuning seeds per point (default 4)")
     tun.add_argument("--held-out", type=int, default=8, metavar="N",
@@ -390,6 +421,7 @@ def main(argv: list[str] | None = None) -> int:
     from shiptrack.io.schema import ScenarioError
 
     try:
+        _apply_engine(args)
         if args.command == "run":
             return _run(args)
         from shiptrack.io.scenario import builtin_names, builtin_text, load_scenario
