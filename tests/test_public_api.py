@@ -56,3 +56,33 @@ def test_importing_shiptrack_does_not_import_numba():
             "print('numba' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_scenario_repr_is_short_and_html_shows_only_this_loops_keys():
+    """issue 23: repr(scenario) was the dataclass' fields, up to 6,340 characters."""
+    import re
+
+    sampled = shiptrack.load_scenario("realistic-monohull", {"simulation.max_step": 0.5,
+                                                             "gnss.noise_std": 0.25})
+    text = repr(sampled)
+    assert len(text) < 300 and "\n" not in text
+    assert text.startswith("Scenario('realistic-monohull', vessel='monohull-32m', ")
+    assert "loop='sampled at 10 Hz (DOP853 between ticks)'" in text
+    assert "t_final=200 s" in text and "engine='auto'" in text
+    assert "BDF" not in text and "filter_form" not in text and "config" not in text
+    html = sampled._repr_html_()
+    keys = re.findall(r"<code>([^<]+)</code>", html)
+    assert "gnss.noise_std" in keys and "actuators.limit" in keys
+    assert "simulation.max_step" not in keys and "simulation.filter_form" not in keys
+    assert "BDF" not in html and "rtol" not in html.split("<details>")[0]
+    assert "controller.rate" not in keys  # at its default (10 Hz): not listed
+    continuous = shiptrack.load_scenario("paper-fig1", {"simulation.max_step": 0.5})
+    text = repr(continuous)
+    assert "loop='continuous (BDF, rtol 1e-08)'" in text and len(text) < 300
+    keys = re.findall(r"<code>([^<]+)</code>", continuous._repr_html_())
+    assert "simulation.max_step" in keys and "vessel.preset" in keys
+    assert not [k for k in keys if shiptrack.io.schema.KEYS[k].sampled]
+    bare = shiptrack.Scenario(vessel=continuous.vessel, reference=continuous.reference,
+                              controller=continuous.controller, eta0=[0, 0, 0], nu0=[0, 0, 0])
+    assert repr(bare).startswith("Scenario('unnamed', vessel='monohull-32m-ocr'")
+    assert "0 keys set away" in bare._repr_html_()

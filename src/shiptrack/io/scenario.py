@@ -166,6 +166,91 @@ class Scenario:
                 raise ValueError(f"{name} must be 3 finite numbers, got {arr}")
             object.__setattr__(self, name, arr)
 
+    # --- a short summary, not the fields (the config alone is 100+ keys) ---------------
+
+    def _loop_text(self) -> str:
+        if self.sampled is not None:
+            method = self.config.get("simulation.method", "")
+            rate = self.sampled.controller.rate
+            return f"sampled at {rate:g} Hz" + (f" ({method} between ticks)" if method else "")
+        o = self.options
+        return f"continuous ({o.method}, rtol {o.rtol:g})"
+
+    def _headline(self) -> dict[str, str]:
+        """The few facts the repr and the HTML summary lead with (words, not fields)."""
+        from shiptrack.sim.labelled import controller_label
+
+        return {"vessel": self.vessel.name, "controller": controller_label(self),
+                "reference": type(self.reference).__name__, "loop": self._loop_text(),
+                "t_final": f"{self.options.t_final:g} s", "engine": self.options.engine}
+
+    def __repr__(self) -> str:
+        """One line: name, vessel, controller, reference, loop, t_final, engine.
+
+        Not the fields: ``scenario.config`` holds every key (the HTML summary in a
+        notebook lists those that differ from their defaults).
+        """
+        h = self._headline()
+        words = ", ".join(f"{k}={v!r}" for k, v in h.items() if k != "t_final")
+        return f"Scenario({self.name or 'unnamed'!r}, {words}, t_final={h['t_final']})"
+
+    def _shown_keys(self) -> dict[str, Any]:
+        """The config keys that differ from their defaults and apply to this loop."""
+        sampled = self.sampled is not None
+        shown = {}
+        for key, value in self.config.items():
+            spec = KEYS.get(key)
+            if spec is None:  # a plugin's parameter: always the user's
+                if is_param_key(key):
+                    shown[key] = value
+                continue
+            if key == "meta.name":
+                continue  # the title
+            if spec.sampled and not sampled:
+                continue  # a sampled-loop key on a continuous scenario
+            if sampled and key in CONTINUOUS_ONLY:
+                continue
+            if _same(value, spec.default):
+                continue
+            shown[key] = value
+        return shown
+
+    def _repr_html_(self) -> str:
+        """A notebook's summary: the headline, then the keys set away from their defaults
+        that this loop uses (no continuous-loop options on a sampled scenario)."""
+        import html
+
+        h = self._headline()
+        rows = [f"<tr><th style='text-align:left'>{html.escape(k)}</th>"
+                f"<td style='text-align:left'>{html.escape(str(v))}</td></tr>"
+                for k, v in h.items()]
+        keys = self._shown_keys()
+        rows += [f"<tr><td style='text-align:left'><code>{html.escape(k)}</code></td>"
+                 f"<td style='text-align:left'>{html.escape(show(v))}</td></tr>"
+                 for k, v in keys.items()]
+        return (f"<div><strong>Scenario {html.escape(self.name or 'unnamed')}</strong>"
+                f"<table>{''.join(rows[:len(h)])}</table>"
+                f"<details><summary>{len(keys)} keys set away from their defaults"
+                f"</summary><table>{''.join(rows[len(h):])}</table></details></div>")
+
+
+#: Keys of the continuous loop only (the sampled loop integrates between ticks with
+#: its own explicit method and never reads them).
+CONTINUOUS_ONLY = frozenset({"simulation.filter_form", "simulation.max_step"})
+
+
+def _same(value: Any, default: Any) -> bool:
+    """Whether a config value equals a key's default (numbers and lists alike)."""
+    if default is None or value is None:
+        return value is default
+    try:
+        return bool(np.array_equal(np.broadcast_to(np.asarray(value, dtype=float), (3,))
+                                   if np.ndim(value) == 0 and np.ndim(default) == 1
+                                   else np.asarray(value, dtype=float),
+                                   np.asarray(default, dtype=float)))
+    except (TypeError, ValueError):
+        return value == default
+
 
 def builtin_names() -> list[str]:
     """Names of the built-in scenarios."""
