@@ -92,3 +92,21 @@ def test_robustness_writes_what_finished_before_ctrl_c(tmp_path, monkeypatch, ca
     assert main(args) == 0
     assert [p.stat().st_mtime_ns for p in (work / first / "parts").glob("*.parquet")] == stamp
     assert "Interrupted" not in out.read_text()
+
+
+def test_sweep_ctrl_c_line_points_to_resume(tmp_path, monkeypatch, capsys):
+    """The sweep's Ctrl-C line gives the command that continues it (--resume)."""
+    from shiptrack.cli import main
+    from shiptrack.studies import sweep
+
+    def ctrl_c(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(sweep, "run", ctrl_c)
+    spec, out = tmp_path / "my spec.toml", tmp_path / "out"
+    spec.write_text('base = "paper-fig1"\n')
+    assert main(["sweep", str(spec), "--out", str(out)]) == 130
+    err = capsys.readouterr().err
+    assert err.startswith("shiptrack: interrupted (Ctrl-C); the chunks already committed in ")
+    assert f"`shiptrack sweep '{spec}' --out {out} --resume` runs only the missing ones" in err
+    assert "run folder" not in err

@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -504,7 +505,7 @@ def main(argv: list[str] | None = None) -> int:
         print(builtin_text(args.name), end="")
         return EXIT_OK
     except KeyboardInterrupt:
-        return _interrupted()
+        return _interrupted(args)
     except ScenarioError as exc:
         print(f"shiptrack: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -547,10 +548,20 @@ def _internal_error(exc: BaseException, verbose: bool) -> int:
     return EXIT_INTERNAL
 
 
-def _interrupted() -> int:
-    """Ctrl-C: one line on stderr, exit 130 (completed files stay; see io/output.py)."""
-    print("shiptrack: interrupted (Ctrl-C); files already completed are kept, and a run "
-          "folder without summary.json is incomplete", file=sys.stderr)
+def _interrupted(args: argparse.Namespace | None = None) -> int:
+    """Ctrl-C: one line on stderr saying how to go on, exit 130 (completed files stay)."""
+    command = getattr(args, "command", None)
+    if command == "sweep":
+        again = f"shiptrack sweep {shlex.quote(str(args.spec))} --out {shlex.quote(str(args.out))}"
+        text = (f"the chunks already committed in {args.out} are kept; `{again} --resume` "
+                "runs only the missing ones")
+    elif command == "robustness":
+        text = ("the tables that finished are printed (and written with --out); run the same "
+                "command again to continue: each table's sweep resumes where it stopped")
+    else:
+        text = ("files already completed are kept, and a run folder without summary.json is "
+                "incomplete")
+    print(f"shiptrack: interrupted (Ctrl-C); {text}", file=sys.stderr)
     return EXIT_INTERRUPTED
 
 
