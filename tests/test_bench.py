@@ -191,3 +191,60 @@ def test_filter_singular_runs_come_from_the_initial_transient_not_the_disturbanc
               for r in monte_carlo(base, 200, seed=2024)]
     assert not singular(moving)[0].any()
     assert not singular(monte_carlo(base, 200, seed=2024, heading_spread=0.25))[0].any()
+
+
+def test_bench_check_exits_1_when_a_target_is_missed(monkeypatch, capsys):
+    """--check: exit 1 naming the missed targets; without it (or all met) exit 0."""
+    from shiptrack import cli
+    from shiptrack.studies import bench
+
+    targets = {"single k2=-3e+06,rtol=1e-08: >= 25x faster than scipy": True,
+               "batch: >= 1.7x from 1 to 2 cores": False}
+    monkeypatch.setattr(bench, "run_bench", lambda **k: {"targets": dict(targets)})
+    assert cli.main(["bench", "--quick", "--check"]) == 1
+    err = capsys.readouterr().err
+    assert "bench --check: 1 target(s) NOT met: batch: >= 1.7x from 1 to 2 cores" in err
+    assert cli.main(["bench", "--quick"]) == 0  # without --check: the figures only
+    targets["batch: >= 1.7x from 1 to 2 cores"] = True
+    assert cli.main(["bench", "--quick", "--check"]) == 0
+
+
+def test_quick_agreement_target_names_the_run_length_it_reads():
+    """The realistic agreement target reads the first 60 s, or the whole shorter run."""
+    from shiptrack.studies.bench import _targets
+
+    def res(t_final):
+        return {"realistic": {"single": [{
+            "scenario": "realistic-monohull", "t_final_s": t_final, "speedup": 150.0,
+            "max_position_gap_60s_m": 2e-6, "compiled": {"min_s": 0.1}}],
+            "batch": {"runs": 4, "cores": 1, "scaling": {"passes": 1}}}}
+
+    quick = [k for k in _targets(res(5.0)) if "positions within" in k]
+    assert quick == ["realistic realistic-monohull: positions within 1e-5 m over the whole "
+                     "5 s run"]
+    full = [k for k in _targets(res(200.0)) if "positions within" in k]
+    assert full == ["realistic realistic-monohull: positions within 1e-5 m over 60 s"]
+
+
+def test_c_reference_outside_a_checkout_is_skipped_by_name(tmp_path, monkeypatch):
+    """Without bench/closed_loop_cvode.c: skipped, saying how to get it; with the env
+    variable pointing at the source, found (from any working directory)."""
+    from pathlib import Path
+
+    from shiptrack.studies import bench
+
+    checkout = Path(bench.__file__).resolve().parents[3] / "bench" / bench.C_SOURCE
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv(bench.BENCH_DIR_ENV, raising=False)
+    if checkout.is_file():  # an editable install: found next to the package
+        assert bench._bench_dir() == checkout.parent
+    monkeypatch.setattr(bench, "__file__", str(tmp_path / "a" / "b" / "c" / "bench.py"))
+    assert bench._bench_dir() is None
+    exe, why = bench.build_cvode(tmp_path)
+    assert exe is None and why.startswith("skipped (the C/CVODE reference")
+    assert "source checkout" in why and bench.BENCH_DIR_ENV in why
+    assert "libsundials-dev" in why
+    (tmp_path / "src").mkdir()
+    (tmp_path / "src" / bench.C_SOURCE).write_text("/* stand-in */\n")
+    monkeypatch.setenv(bench.BENCH_DIR_ENV, str(tmp_path / "src"))
+    assert bench._bench_dir() == tmp_path / "src"

@@ -75,8 +75,10 @@ def _build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="shiptrack", parents=[common],
         description="Output-feedback tracking control of surface ships: simulate, plot, "
-        "benchmark.  Exit codes: 0 ok, 1 a run ended without reaching t_final, 2 bad "
-        "input, 3 I/O or environment failure, 4 internal error, 130 interrupted (Ctrl-C).",
+        "benchmark.  Exit codes: 0 ok, 1 a run or a check failed (a run ended without "
+        "reaching t_final, check-block found a broken contract, bench --check missed a "
+        "target), 2 bad input, 3 I/O or environment failure, 4 internal error, 130 "
+        "interrupted (Ctrl-C).",
     )
     from shiptrack import __version__
 
@@ -118,9 +120,16 @@ def _build_parser() -> argparse.ArgumentParser:
                    "Save it to a file, edit it, and run it with 'shiptrack run FILE'.")
     show.add_argument("name", help="a built-in scenario name (see 'shiptrack scenarios')")
     bench = command("bench", "benchmark the compiled path against scipy and C/CVODE",
-                    "Prints the figures; --out writes them as JSON.")
+                    "Prints the figures and whether each target is met; --out writes them as "
+                    "JSON; --check exits 1 when a target is missed.  The C/CVODE reference "
+                    "is built from bench/closed_loop_cvode.c of a source checkout (or "
+                    "$SHIPTRACK_BENCH_DIR) with gcc and SUNDIALS, and skipped, saying so, "
+                    "without them.")
     bench.add_argument("--quick", action="store_true", help="a short run (for tests)")
     bench.add_argument("--out", default=None, help="JSON file to write")
+    bench.add_argument("--check", action="store_true",
+                       help="exit 1 when a target is missed (each is printed [met] or "
+                       "[NOT met]); without it the exit is 0 once the figures are printed")
     bench.add_argument("--only", choices=("realistic", "work-precision", "nmpc"), default=None,
                        help="run one section: realistic = the sampled-data loop, readable "
                        "against compiled, and its batches (about 3 min); work-precision = "
@@ -436,7 +445,12 @@ def main(argv: list[str] | None = None) -> int:
             from shiptrack.studies.bench import run_bench
 
             with bar("benchmarking (figures print as each section ends)"):
-                run_bench(quick=args.quick, out=args.out, only=args.only)
+                res = run_bench(quick=args.quick, out=args.out, only=args.only)
+            missed = [name for name, ok in (res.get("targets") or {}).items() if not ok]
+            if args.check and missed:
+                print(f"shiptrack: bench --check: {len(missed)} target(s) NOT met: "
+                      + "; ".join(missed), file=sys.stderr)
+                return EXIT_RUN_FAILED
             return EXIT_OK
         if args.command == "robustness":
             from shiptrack.studies.robustness import main_robustness

@@ -168,12 +168,27 @@ def scipy_baseline(
 # ---------------------------------------------------------------------------
 
 
+#: A folder holding ``closed_loop_cvode.c``, for a bench run outside a checkout.
+BENCH_DIR_ENV = "SHIPTRACK_BENCH_DIR"
+
+#: What ``shiptrack bench`` says when it cannot find the C source.
+NO_C_SOURCE = (
+    "skipped (the C/CVODE reference bench/closed_loop_cvode.c is not installed with the "
+    "package; the C/CVODE columns and targets are left out): to include it, run "
+    "'shiptrack bench' from a source checkout of shiptrack (its bench/ folder), or set "
+    f"{BENCH_DIR_ENV} to a folder holding closed_loop_cvode.c; building it needs gcc and "
+    "SUNDIALS (Debian: apt-get install -y libsundials-dev)")
+
+
 def _bench_dir() -> Path | None:
-    """``bench/`` with the C source: next to the package (source checkout) or cwd."""
+    """``bench/`` with the C source: ``$SHIPTRACK_BENCH_DIR``, next to the package (a
+    source checkout) or in the working directory."""
     here = Path(__file__).resolve()
-    for root in (here.parents[2], Path.cwd()):
-        d = root / "bench"
-        if (d / C_SOURCE).exists():
+    env = os.environ.get(BENCH_DIR_ENV)
+    candidates = ([Path(env)] if env else []) + [root / "bench"
+                                                 for root in (here.parents[3], Path.cwd())]
+    for d in candidates:
+        if (d / C_SOURCE).is_file():
             return d
     return None
 
@@ -182,7 +197,7 @@ def build_cvode(workdir: Path) -> tuple[Path | None, str]:
     """Compile the C/CVODE reference with gcc; ``(binary or None, reason)``."""
     src_dir = _bench_dir()
     if src_dir is None:
-        return None, "bench/closed_loop_cvode.c not found (run from a source checkout)"
+        return None, NO_C_SOURCE
     gcc = shutil.which("gcc") or shutil.which("cc")
     if gcc is None:
         return None, "no C compiler (gcc) on PATH"
@@ -1069,8 +1084,12 @@ def _targets(res: dict) -> dict[str, Any]:
             if "speedup" in row:
                 t[f"realistic {row['scenario']}: compiled >= 100x the readable loop"] = (
                     row["speedup"] >= 100.0)
-                t[f"realistic {row['scenario']}: positions within 1e-5 m over 60 s"] = (
-                    row["max_position_gap_60s_m"] <= 1e-5)
+                # The gap is read over the first 60 s, or the whole run when shorter
+                # (5 s under --quick): the target says which.
+                window = min(60.0, row["t_final_s"])
+                t[f"realistic {row['scenario']}: positions within 1e-5 m over "
+                  f"{'the whole ' if window < 60.0 else ''}{window:g} s"
+                  f"{' run' if window < 60.0 else ''}"] = row["max_position_gap_60s_m"] <= 1e-5
         b = real["batch"]
         if b["runs"] >= 1000:
             t["realistic batch: 1000 monohull runs < 3 min"] = b["wall_s"] < 180.0
