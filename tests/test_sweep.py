@@ -467,7 +467,9 @@ def test_heat_map_colours_show_only_resolved_differences():
     norm = ax.images[0].norm
     assert norm.vmax - norm.vmin == pytest.approx(1e-3)  # one unit of the 3rd digit
     assert (norm.vmin + norm.vmax) / 2 == pytest.approx(0.11735)
-    assert np.ptp(norm(ax.images[0].get_array())) == pytest.approx(0.3)  # 0.3 of the scale
+    assert np.ptp(norm(ax.images[0].get_array())) == 0.0  # one colour
+    texts = [t.get_text().split("\n")[0] for t in ax.texts]
+    assert sorted(texts) == ["0.117"] * 4  # the numbers stay, as printed
     assert "no resolved difference: span 0.0003 < resolution 0.001" in ax.get_title()
     # The intervals wider than the span: not resolved either, the scale spans the width.
     wide = sr._heatmap_figure(_grid_summary([1.0, 1.5, 2.0, 2.5], 2.0), ["a", "b"],

@@ -167,8 +167,8 @@ def _colour_range(grid: np.ndarray, resolution: float) -> tuple[float, float, bo
 
     The scale spans the cells' means, widened symmetrically to at least
     ``resolution`` (:func:`_resolution`): a panel whose means differ by less than
-    that (``resolved`` False) gets nearly one colour, so that the colours never
-    show a difference the intervals or the printed values deny.
+    that (``resolved`` False) is drawn in one colour (:func:`_heatmap_figure`), so
+    that the colours never show a difference the intervals or the printed values deny.
     """
     finite = grid[np.isfinite(grid)]
     if not finite.size:
@@ -186,7 +186,7 @@ def _heatmap_figure(summary, keys: list[str], cols: list[str]):
 
     Each panel has its own colour scale (the columns differ in unit), labelled with
     the span of the means it shows; a panel whose means differ by less than the
-    resolution (:func:`_resolution`) is drawn in nearly one colour and says so.
+    resolution (:func:`_resolution`) is drawn in one colour and says so.
     """
     from matplotlib.figure import Figure
 
@@ -208,12 +208,14 @@ def _heatmap_figure(summary, keys: list[str], cols: list[str]):
         resolution = _resolution(s["mean"].to_numpy(float), s["ci95_low"].to_numpy(float),
                                  s["ci95_high"].to_numpy(float))
         vmin, vmax, resolved = _colour_range(grid, resolution)
-        im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis",
-                       vmin=vmin, vmax=vmax)
         middle = 0.5 * (vmin + vmax)
+        # Unresolved: every cell the same colour (the annotations keep the numbers).
+        shown = grid if resolved else np.where(np.isfinite(grid), middle, np.nan)
+        im = ax.imshow(shown, origin="lower", aspect="auto", cmap="viridis",
+                       vmin=vmin, vmax=vmax)
         for (a, b), text in notes.items():
             v = grid[a, b]
-            light = math.isfinite(v) and v < middle
+            light = math.isfinite(v) and v < middle and resolved
             ax.text(b, a, text, ha="center", va="center", fontsize=7,
                     color="white" if light else "black")
         ax.set_xticks(range(len(xs)), [str(x) for x in xs])
