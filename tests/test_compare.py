@@ -20,7 +20,7 @@ import pytest
 
 import shiptrack
 from shiptrack.cli import main
-from shiptrack.sim.metrics import evaluate
+from shiptrack.sim.metrics import column_of, display_name, evaluate
 from shiptrack.sim.metrics import names as metric_names
 from shiptrack.studies import comparison_doc
 from shiptrack.studies.compare import (
@@ -225,6 +225,21 @@ def test_the_generator_writes_a_page_its_checker_accepts(tiny_doc):
     assert "![comparison-paper-fig2-pareto](images/comparison-paper-fig2-pareto.png)" in text
     tables = comparison_doc.parse_tables(text)
     assert [t.group for t in tables.values()] == ["output feedback"] * 2 + ["oracles"] * 2
+    # Units are written "N m": the tables and sentences show a metric without its
+    # column's unit suffix (the convention sentence names one column to say so).
+    assert "_N_m" not in text.replace("`rms_tau_late_r_N_m`", "")
+    assert "| `rms_tau_late_r` | N m |" in text
+    assert tables[1].units["rms_tau_late_r_N_m"] == "N m"  # read back as the column
+
+
+def test_display_names_map_back_to_the_columns():
+    assert display_name("rms_tau_late_r_N_m") == "rms_tau_late_r"
+    assert display_name("iae_psi_rad_s") == "iae_psi"
+    for col in metric_names():
+        assert column_of(display_name(col)) == col and column_of(col) == col
+    assert len({display_name(c) for c in metric_names()}) == len(metric_names())
+    with pytest.raises(KeyError, match="not a metric column"):
+        column_of("rms_tau_late_q")
 
 
 def test_the_doc_covers_four_scenarios_at_20_seeds_with_commands():
@@ -261,7 +276,7 @@ def test_a_perturbed_table_fails_the_check(tiny_doc):
     text = tiny_doc
     number, metric, name = _first_win(text)
     tables = comparison_doc.parse_tables(text)
-    cell = tables[int(number)].cells[(name, metric)]
+    cell = tables[int(number)].cells[(name, column_of(metric))]
     # Make the win a loss in the table: every number of the cell negated.
     flipped = re.sub(r"(?<![\de.])([+-])(?=\d)", lambda m: "-" if m.group(1) == "+" else "+",
                      cell)
@@ -289,3 +304,33 @@ def test_a_perturbed_table_fails_the_check(tiny_doc):
                                          f"{fam.group(2)} of {2 * int(fam.group(3))}")
     assert any("tracking error says" in p for p in comparison_doc.check(text.replace(line,
                                                                                      pooled)))
+
+
+def test_commands_figure_draws_a_chattering_trace_thin_and_under():
+    """The comparison's command figure: the chattering command under the smooth ones."""
+    from types import SimpleNamespace
+
+    from matplotlib.figure import Figure
+
+    from shiptrack.studies.compare import CHATTER, _colors, commands_figure, roughness
+
+    t = np.linspace(0.0, 10.0, 101)
+    smooth = np.column_stack([np.sin(t), np.cos(t), np.sin(2 * t)]) * 2e5
+    chatter = np.where(np.arange(t.size) % 2 == 0, 1.2e6, -1.2e6)[:, None] * np.ones(3)
+    runs = {"a": SimpleNamespace(t=t, tau=smooth, tau_command=smooth),
+            "b": SimpleNamespace(t=t, tau=chatter, tau_command=chatter)}
+    comp = SimpleNamespace(names=["a", "b"], reference="a", runs=runs)
+    # Independent values: a sign flip every sample steps the whole range each time.
+    assert roughness(chatter[:, 0]) == pytest.approx(1.0)
+    assert roughness(smooth[:, 0]) < CHATTER
+    assert roughness(np.full(5, 3.0)) == 0.0
+    fig = commands_figure(comp, _colors(comp.names, "a"), "title")
+    assert isinstance(fig, Figure)
+    for ax in fig.axes:
+        lines = {line.get_gid(): line for line in ax.get_lines()}
+        assert lines["b"].get_zorder() < lines["a"].get_zorder()
+        assert lines["b"].get_linewidth() < lines["a"].get_linewidth()
+        assert lines["b"].get_alpha() < 1.0 and lines["a"].get_alpha() in (None, 1.0)
+        np.testing.assert_allclose(lines["b"].get_ydata(), chatter[:, 0] / 1e6)
+    labels = [x.get_text() for x in fig.axes[0].get_legend().get_texts()]
+    assert labels == ["a", "b (chatters)"]

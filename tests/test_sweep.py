@@ -442,3 +442,85 @@ def test_sigkill_mid_sweep_then_resume_loses_and_repeats_nothing(tmp_path):
     a, b = sweep.load(out), sweep.load(clean)
     assert len(a) == total and a["run_id"].is_unique
     pd.testing.assert_frame_equal(a, b, check_exact=True)
+
+
+def _grid_summary(means, half_width):
+    """A summary of a 2 x 2 grid over keys a and b, one metric column."""
+    rows = []
+    for point, (a, b) in enumerate([(1, 10), (1, 20), (2, 10), (2, 20)]):
+        m = means[point]
+        rows.append({"point": point, "a": a, "b": b, "metric": "rms_e_psi_rad", "runs": 3,
+                     "n": 3, "mean": m, "ci95_low": m - half_width, "ci95_high": m + half_width,
+                     "failure_rate": 0.0})
+    return pd.DataFrame(rows)
+
+
+def test_heat_map_colours_show_only_resolved_differences():
+    """A panel whose means differ by less than their intervals (or printed digits) is one
+    colour and says so; a resolved one spans its means and states the span."""
+    from shiptrack.studies import sweep_report as sr
+
+    # Issue 23: psi means 0.1172-0.1175 rad, all printed "0.117" (3 digits).
+    flat = sr._heatmap_figure(_grid_summary([0.1172, 0.1173, 0.1174, 0.1175], 1e-5),
+                              ["a", "b"], ["rms_e_psi_rad"])
+    ax = flat.axes[0]
+    norm = ax.images[0].norm
+    assert norm.vmax - norm.vmin == pytest.approx(1e-3)  # one unit of the 3rd digit
+    assert (norm.vmin + norm.vmax) / 2 == pytest.approx(0.11735)
+    assert np.ptp(norm(ax.images[0].get_array())) == 0.0  # one colour
+    texts = [t.get_text().split("\n")[0] for t in ax.texts]
+    assert sorted(texts) == ["0.117"] * 4  # the numbers stay, as printed
+    assert "no resolved difference: span 0.0003 < resolution 0.001" in ax.get_title()
+    # The intervals wider than the span: not resolved either, the scale spans the width.
+    wide = sr._heatmap_figure(_grid_summary([1.0, 1.5, 2.0, 2.5], 2.0), ["a", "b"],
+                              ["rms_e_psi_rad"])
+    norm = wide.axes[0].images[0].norm
+    assert norm.vmax - norm.vmin == pytest.approx(4.0)
+    assert "no resolved difference" in wide.axes[0].get_title()
+    # Resolved: the scale spans the means exactly, the colour bar states the span.
+    sharp = sr._heatmap_figure(_grid_summary([1.0, 1.5, 2.0, 2.5], 0.01), ["a", "b"],
+                               ["rms_e_psi_rad"])
+    ax = sharp.axes[0]
+    norm = ax.images[0].norm
+    assert (norm.vmin, norm.vmax) == pytest.approx((1.0, 2.5))
+    assert "no resolved" not in ax.get_title()
+    bar = sharp.axes[1]
+    assert bar.get_ylabel() == "mean; means span 1.5"
+
+
+def _doc_script() -> str:
+    """The Python block of docs/sweeps.md's introduction (the first python block)."""
+    return re.findall(r"```python\n(.*?)```", DOC.read_text(), re.S)[0]
+
+
+def _run_script(folder: Path, script: str) -> subprocess.CompletedProcess:
+    example = next(b for b in re.findall(r"```toml\n(.*?)```", DOC.read_text(), re.S)
+                   if b.startswith("# example"))
+    (folder / "spec.toml").write_text(example)
+    (folder / "sweep_example.py").write_text(script)
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    return subprocess.run([sys.executable, "sweep_example.py"], cwd=folder, env=env,
+                          capture_output=True, text=True, timeout=600)
+
+
+def test_docs_python_example_runs_as_a_script_and_without_the_guard_says_why(tmp_path):
+    """docs/sweeps.md's script, as given, with the spec it names; unguarded: the cause."""
+    script = _doc_script()
+    assert 'if __name__ == "__main__":' in script and "spec.toml" in script
+    assert "of the issue" not in DOC.read_text()
+    good = tmp_path / "good"
+    good.mkdir()
+    done = _run_script(good, script)
+    assert done.returncode == 0, done.stderr
+    assert "controller.k2" in done.stdout and "gnss.noise_std" in done.stdout
+    assert len(sweep.load(good / "out" / "sweep")) == 12
+    # The same lines without the guard: the workers import the script and would sweep
+    # again; they stop naming the guard, not a folder "written by another run".
+    body = script.split('if __name__ == "__main__":\n', 1)
+    unguarded = body[0] + "".join(line[4:] + "\n" for line in body[1].splitlines())
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    failed = _run_script(bad, unguarded)
+    assert failed.returncode != 0
+    assert 'if __name__ == "__main__":' in failed.stderr
+    assert "being written by another" not in failed.stderr

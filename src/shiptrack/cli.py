@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -42,13 +43,42 @@ def _common() -> argparse.ArgumentParser:
     return common
 
 
+def _engine_flag(parser: argparse.ArgumentParser) -> None:
+    """``--engine``: the ``simulation.engine`` key of every run (see :func:`_apply_engine`)."""
+    from shiptrack.sim.options import ENGINES
+
+    parser.add_argument("--engine", choices=ENGINES, default=None,
+                        help="the engine of every run, the key simulation.engine: 'fast' the "
+                        "compiled path, 'reference' the readable scipy loop, 'auto' (the "
+                        "default) the compiled path where it covers the scenario")
+
+
+def _apply_engine(args: argparse.Namespace) -> None:
+    """Turn ``--engine E`` into the override ``simulation.engine="E"`` (a different
+    ``--set simulation.engine=...`` beside it is an error naming both)."""
+    engine = getattr(args, "engine", None)
+    if engine is None:
+        return
+    from shiptrack.io.scenario import parse_override
+    from shiptrack.io.schema import ScenarioError
+
+    for text in args.overrides:
+        key, value = parse_override(text)
+        if key == "simulation.engine" and value != engine:
+            raise ScenarioError("--engine", f"{engine!r} and --set simulation.engine={value!r} "
+                                "disagree; give one")
+    args.overrides.append(f'simulation.engine="{engine}"')
+
+
 def _build_parser() -> argparse.ArgumentParser:
     common = _common()
     parser = _Parser(
         prog="shiptrack", parents=[common],
         description="Output-feedback tracking control of surface ships: simulate, plot, "
-        "benchmark.  Exit codes: 0 ok, 1 a run ended without reaching t_final, 2 bad "
-        "input, 3 I/O or environment failure, 4 internal error, 130 interrupted (Ctrl-C).",
+        "benchmark.  Exit codes: 0 ok, 1 a run or a check failed (a run ended without "
+        "reaching t_final, check-block found a broken contract, bench --check missed a "
+        "target), 2 bad input, 3 I/O or environment failure, 4 internal error, 130 "
+        "interrupted (Ctrl-C).",
     )
     from shiptrack import __version__
 
@@ -80,6 +110,7 @@ def _build_parser() -> argparse.ArgumentParser:
                      help="overwrite an output folder written from another scenario, or not "
                      "by shiptrack")
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    _engine_flag(run)
     command("compile", "compile the fast paths into numba's cache now",
             "About 12 s for the continuous loop and 20-30 s for the sampled-data loop, once "
             "per install; otherwise the first run that needs it compiles it in the "
@@ -89,9 +120,16 @@ def _build_parser() -> argparse.ArgumentParser:
                    "Save it to a file, edit it, and run it with 'shiptrack run FILE'.")
     show.add_argument("name", help="a built-in scenario name (see 'shiptrack scenarios')")
     bench = command("bench", "benchmark the compiled path against scipy and C/CVODE",
-                    "Prints the figures; --out writes them as JSON.")
+                    "Prints the figures and whether each target is met; --out writes them as "
+                    "JSON; --check exits 1 when a target is missed.  The C/CVODE reference "
+                    "is built from bench/closed_loop_cvode.c of a source checkout (or "
+                    "$SHIPTRACK_BENCH_DIR) with gcc and SUNDIALS, and skipped, saying so, "
+                    "without them.")
     bench.add_argument("--quick", action="store_true", help="a short run (for tests)")
     bench.add_argument("--out", default=None, help="JSON file to write")
+    bench.add_argument("--check", action="store_true",
+                       help="exit 1 when a target is missed (each is printed [met] or "
+                       "[NOT met]); without it the exit is 0 once the figures are printed")
     bench.add_argument("--only", choices=("realistic", "work-precision", "nmpc"), default=None,
                        help="run one section: realistic = the sampled-data loop, readable "
                        "against compiled, and its batches (about 3 min); work-precision = "
@@ -166,6 +204,7 @@ def _build_parser() -> argparse.ArgumentParser:
                       "a small budget: 2 tuning and 4 held-out seeds, grid 4, 2 refinement "
                       "evaluations per parameter; NMPC keeps its nmpc.* weights)")
     cmp_.add_argument("--out", type=Path, required=True, help="output directory")
+    _engine_flag(cmp_)
     cmp_.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     des = command("design", "choose k2 (and a sampled scenario's controller rate) by a stated cost",
                   "Writes design.json (certified_k2_max, empirical_k2_max, recommended_k2 with "
@@ -177,6 +216,7 @@ def _build_parser() -> argparse.ArgumentParser:
     des.add_argument("--set", dest="overrides", action="append", default=[],
                      metavar="KEY=VALUE", help="override a key on every run, as in 'shiptrack run'")
     des.add_argument("--out", type=Path, required=True, help="output directory")
+    _engine_flag(des)
     des.add_argument("--seeds", type=int, default=6, metavar="N",
                      help="tuning seeds per gain (default 6)")
     des.add_argument("--held-out", type=int, default=12, metavar="N",
@@ -201,6 +241,7 @@ def _build_parser() -> argparse.ArgumentParser:
     tun.add_argument("--set", dest="overrides", action="append", default=[],
                      metavar="KEY=VALUE", help="override a key on every run, as in 'shiptrack run'")
     tun.add_argument("--out", type=Path, required=True, help="output directory")
+    _engine_flag(tun)
     tun.add_argument("--seeds", type=int, default=4, metavar="N",
                      help="tuning seeds per point (default 4)")
     tun.add_argument("--held-out", type=int, default=8, metavar="N",
@@ -266,7 +307,8 @@ def _source(arg: str) -> tuple[str, str]:
 
 
 def _prepare_out(out: Path, source: str, force: bool) -> None:
-    """Check ``out`` before simulating: ours to overwrite, and writable."""
+    """Check ``out`` before simulating: ours to overwrite (else ScenarioError, exit 2),
+    and writable (else OSError naming it, exit 3: an I/O failure)."""
     from shiptrack.io.output import LOCK, MARKER, read_marker
     from shiptrack.io.schema import ScenarioError
 
@@ -287,8 +329,9 @@ def _prepare_out(out: Path, source: str, force: bool) -> None:
         probe = out / f".write-test-{os.getpid()}"
         probe.write_bytes(b"")
         probe.unlink()
-    except OSError as exc:
-        raise ScenarioError("--out", f"cannot write to {out}: {exc.strerror}") from None
+    except OSError as exc:  # an I/O failure (exit 3, README), not bad input
+        raise OSError(exc.errno, f"--out: cannot write there: {exc.strerror or exc}",
+                      str(out)) from None
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -345,10 +388,11 @@ def _run_with(args: argparse.Namespace, start: float, scenario, out: Path, worke
 
     log.info(f"  vessel {scenario.vessel.name}, {controller_label(scenario)}, "
              f"t_end = {summary['t_end_s']:.6g} s")
-    log.info(
-        "  settling time (s): "
-        + ", ".join(f"{k} {f'{v:.3f}' if v is not None else 'never'}" for k, v in settle.items())
-    )
+    from shiptrack.io.report import settling_text
+
+    t0, t_end = float(result.t[0]), float(summary["t_end_s"])
+    log.info("  settling time (s): "
+             + ", ".join(f"{k} {settling_text(v, t0, t_end)}" for k, v in settle.items()))
     log.info(
         f"  final error: x {e['x_m']:.3e} m, y {e['y_m']:.3e} m, psi {e['psi_rad']:.3e} rad"
     )
@@ -387,6 +431,7 @@ def main(argv: list[str] | None = None) -> int:
     from shiptrack.io.schema import ScenarioError
 
     try:
+        _apply_engine(args)
         if args.command == "run":
             return _run(args)
         from shiptrack.io.scenario import builtin_names, builtin_text, load_scenario
@@ -400,7 +445,12 @@ def main(argv: list[str] | None = None) -> int:
             from shiptrack.studies.bench import run_bench
 
             with bar("benchmarking (figures print as each section ends)"):
-                run_bench(quick=args.quick, out=args.out, only=args.only)
+                res = run_bench(quick=args.quick, out=args.out, only=args.only)
+            missed = [name for name, ok in (res.get("targets") or {}).items() if not ok]
+            if args.check and missed:
+                print(f"shiptrack: bench --check: {len(missed)} target(s) NOT met: "
+                      + "; ".join(missed), file=sys.stderr)
+                return EXIT_RUN_FAILED
             return EXIT_OK
         if args.command == "robustness":
             from shiptrack.studies.robustness import main_robustness
@@ -469,7 +519,7 @@ def main(argv: list[str] | None = None) -> int:
         print(builtin_text(args.name), end="")
         return EXIT_OK
     except KeyboardInterrupt:
-        return _interrupted()
+        return _interrupted(args)
     except ScenarioError as exc:
         print(f"shiptrack: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -512,10 +562,20 @@ def _internal_error(exc: BaseException, verbose: bool) -> int:
     return EXIT_INTERNAL
 
 
-def _interrupted() -> int:
-    """Ctrl-C: one line on stderr, exit 130 (completed files stay; see io/output.py)."""
-    print("shiptrack: interrupted (Ctrl-C); files already completed are kept, and a run "
-          "folder without summary.json is incomplete", file=sys.stderr)
+def _interrupted(args: argparse.Namespace | None = None) -> int:
+    """Ctrl-C: one line on stderr saying how to go on, exit 130 (completed files stay)."""
+    command = getattr(args, "command", None)
+    if command == "sweep":
+        again = f"shiptrack sweep {shlex.quote(str(args.spec))} --out {shlex.quote(str(args.out))}"
+        text = (f"the chunks already committed in {args.out} are kept; `{again} --resume` "
+                "runs only the missing ones")
+    elif command == "robustness":
+        text = ("the tables that finished are printed (and written with --out); run the same "
+                "command again to continue: each table's sweep resumes where it stopped")
+    else:
+        text = ("files already completed are kept, and a run folder without summary.json is "
+                "incomplete")
+    print(f"shiptrack: interrupted (Ctrl-C); {text}", file=sys.stderr)
     return EXIT_INTERRUPTED
 
 
