@@ -118,11 +118,14 @@ def test_ensure_fresh_trusts_a_present_marker(fake_group):
 @pytest.mark.parametrize(
     ("group", "names"),
     [("continuous", {"integrate", "integrate_many", "rhs", "jacobian", "controller_step"}),
-     ("sampled", {"run_one", "run_batch", "rhs", "sampled_command", "plant_acceleration"})],
+     ("sampled", {"integrate_hold", "read_sensors", "rhs", "plant_acceleration",
+                  "sampled_command", "update", "pd_step"})],
 )
 def test_ensure_fresh_covers_every_dispatcher_of_the_real_engines(group, names):
+    # the kernel module and its EXTRA_MODULES (the sampled loop's built-in blocks)
     module = importlib.import_module(cache.KERNEL_MODULES[group])
-    found = {d.py_func.__name__ for d in cache._dispatchers(module)}
+    found = {d.py_func.__name__ for name in cache.engine_modules(group)
+             for d in cache._dispatchers(importlib.import_module(name))}
     assert names <= found
     equations = importlib.import_module(EQUATIONS)
     shared = {d.py_func.__name__ for d in cache._dispatchers(equations)}

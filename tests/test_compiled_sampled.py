@@ -29,6 +29,7 @@ from shiptrack.control.sampled import (  # noqa: E402
 from shiptrack.model.plant import Plant  # noqa: E402
 from shiptrack.sim.compiled import sampled as glue  # noqa: E402
 from shiptrack.sim.compiled import sampled_kernels as K  # noqa: E402
+from shiptrack.sim.compiled.blocks import atan as A  # noqa: E402
 from shiptrack.sim.sampled_loop import simulate_sampled  # noqa: E402
 from shiptrack.world.actuators import Actuators  # noqa: E402
 from shiptrack.world.environment import (  # noqa: E402
@@ -209,7 +210,7 @@ def test_filter_step_matches_readable():
             e_new = e_prev + rng.normal(size=3) * 0.3
             h = rng.choice([0.05, 0.1, 0.2])
             out = np.empty(3)
-            K.filter_step(theta, e_prev, e_new, h, k2, out)
+            A.filter_step(theta, e_prev, e_new, h, k2, out)
             want = filter_step(theta, e_prev, e_new, h, k2)
             np.testing.assert_allclose(out, want, rtol=1e-12, atol=1e-13)
 
@@ -229,14 +230,14 @@ def test_sampled_command_both_gain_forms(gain_form):
             h = 0.1
             want = sampled_command(M, D, psi, e, theta, k2, vd, ad, h, gain_form)
             out = np.empty(3)
-            K.sampled_command(M.ravel(), D.ravel(), psi, e, theta, k2, vd, ad, h,
+            A.sampled_command(M.ravel(), D.ravel(), psi, e, theta, k2, vd, ad, h,
                               gain_form == "explicit", out)
             np.testing.assert_allclose(out, want, rtol=1e-9, atol=1e-10 * np.abs(want).max())
 
 
-_CS = {ControllerStatus.WAITING: K.CS_WAITING, ControllerStatus.OK: K.CS_OK,
-       ControllerStatus.FILTER_SINGULAR: K.CS_FILTER_SINGULAR,
-       ControllerStatus.NON_FINITE: K.CS_NON_FINITE}
+_CS = {ControllerStatus.WAITING: A.CS_WAITING, ControllerStatus.OK: A.CS_OK,
+       ControllerStatus.FILTER_SINGULAR: A.CS_FILTER_SINGULAR,
+       ControllerStatus.NON_FINITE: A.CS_NON_FINITE}
 
 
 @pytest.mark.parametrize("dropout_policy,singular_policy,gain_form,k2,reference", [
@@ -252,10 +253,11 @@ def test_controller_step_sequence(dropout_policy, singular_policy, gain_form, k2
     ctrl = dataclasses.replace(
         base, reference=ref, dropout_policy=dropout_policy, singular_policy=singular_policy,
         gain_form=gain_form, controller=dataclasses.replace(base.controller, k2=k2))
-    p = np.zeros(K.N_PAR)
-    glue.pack_controller(p, ctrl)
-    cs = np.zeros(K.N_CSTATE)
-    cs[K.C_T:K.C_THETA] = np.nan
+    form = A.form(ctrl)  # the compiled form the loop runs (shiptrack.blocks.CompiledForm)
+    p = form.params
+    cs = form.initial_state.copy()
+    assert cs.shape == (form.state_size,) and np.isnan(cs[A.C_T:A.C_THETA]).all()
+    y = np.empty(13)
     state = ctrl.initial_state()
     rng = np.random.default_rng(9)
     offset = np.array([-8.0, 5.0, 0.4])
@@ -267,18 +269,24 @@ def test_controller_step_sequence(dropout_policy, singular_policy, gain_form, k2
         pos = None if (n == 0 or rng.random() < 0.25) else true[:2]
         hdg = None if rng.random() < 0.25 else float(math.remainder(true[2] + 3.0, 2 * math.pi))
         want, state = ctrl.step(state, Measurement(pos, hdg), t)
-        K.controller_step(cs, pos is not None, *(pos if pos is not None else (0.0, 0.0)),
-                          hdg is not None, hdg if hdg is not None else 0.0, t, p, command)
+        y[:2] = pos if pos is not None else np.nan  # NaN: a missing channel
+        y[2] = hdg if hdg is not None else np.nan
+        y[3:] = np.nan  # no gyro; the law evaluates its own reference
+        new = np.empty(form.state_size)
+        form.function(cs, y, t, p, command, new)
+        cs = new
         statuses.add(state.status)
-        assert int(cs[K.C_STATUS]) == _CS[state.status]
+        assert int(cs[A.C_STATUS]) == _CS[state.status]
+        assert cs[A.C_END] == (K.END_SINGULAR if state.status == ControllerStatus.FILTER_SINGULAR
+                               else K.END_T_FINAL)
         scale = max(np.abs(want).max(), 1.0)
         np.testing.assert_allclose(command, want, rtol=1e-8, atol=1e-9 * scale)
-        np.testing.assert_allclose(cs[K.C_THETA:K.C_THETA + 3], state.theta, rtol=1e-10,
+        np.testing.assert_allclose(cs[A.C_THETA:A.C_THETA + 3], state.theta, rtol=1e-10,
                                    atol=1e-11)
-        np.testing.assert_allclose(cs[K.C_ETA:K.C_ETA + 3], state.eta, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(cs[A.C_ETA:A.C_ETA + 3], state.eta, rtol=1e-12, atol=1e-9)
         counts = (state.n_steps, state.n_clipped, state.n_position_missing,
                   state.n_heading_missing)
-        assert tuple(int(c) for c in cs[K.C_NSTEPS:K.C_NSTEPS + 4]) == counts
+        assert tuple(int(c) for c in cs[A.C_NSTEPS:A.C_NSTEPS + 4]) == counts
     if singular_policy == "stop":
         assert ControllerStatus.FILTER_SINGULAR in statuses
     else:

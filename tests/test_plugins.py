@@ -99,23 +99,27 @@ def test_a_scenario_file_runs_the_plugin_through_shiptrack_run(tmp_path, capsys)
         "name": "my-pd", "role": "controller", "package": "shiptrack-example-pd",
         "version": metadata.version("shiptrack-example-pd")}]
     assert summary["scenario"]["controller.params.omega"] == [0.2, 0.2, 0.3]
-    assert summary["provenance"]["engine"].startswith("readable sampled-data loop")
+    assert summary["provenance"]["engine"].startswith("compiled sampled-data loop")
 
 
-def test_the_engine_line_says_the_plugin_runs_readable():
+def test_the_plugin_runs_on_the_compiled_loop_as_on_the_readable_one():
+    """Its compiled form runs on the compiled loop (the engine line says compiled), and the
+    two loops agree: the same law, the same sensor streams, the loops differ only in the
+    integrator between ticks (the issue's bound: 1e-6 m over 60 s; this 4 s run too)."""
     import shiptrack
 
     sc = load_scenario("realistic-monohull", {"controller.type": "my-pd", **SHORT})
     res = shiptrack.simulate(sc)
     assert res.status.value == "ok"
-    assert res.stats["engine"] == "readable"
-    assert ('the plugin controller "my-pd" (shiptrack-example-pd '
-            in res.stats["engine_reason"])
-    assert "has a compiled form, which the compiled loop does not run yet" in (
-        res.stats["engine_reason"])
-    with pytest.raises(TypeError, match="plugin controller"):
-        shiptrack.simulate(load_scenario("realistic-monohull", {
-            "controller.type": "my-pd", "simulation.engine": "fast", **SHORT}))
+    assert res.stats["engine"] == "compiled"
+    assert "engine_reason" not in res.stats or not res.stats["engine_reason"]
+    ref = shiptrack.simulate(load_scenario("realistic-monohull", {
+        "controller.type": "my-pd", "simulation.engine": "reference", **SHORT}))
+    assert ref.stats["engine"] == "readable"
+    np.testing.assert_array_equal(res.t, ref.t)
+    assert np.abs(res.eta[:, :2] - ref.eta[:, :2]).max() < 1e-6
+    scale = np.abs(ref.tau_command).max(axis=0)
+    assert (np.abs(res.tau_command - ref.tau_command) / scale).max() < 1e-6
 
 
 def test_compare_takes_plugins_and_observer_plus_controller_pairs(tmp_path):
@@ -136,7 +140,7 @@ def test_compare_takes_plugins_and_observer_plus_controller_pairs(tmp_path):
     groups = df.groupby("controller")["group"].first().to_dict()
     assert groups == {"atan-output": "output feedback", "my-pd": "oracles",
                       "ekf+my-pd": "output feedback"}
-    assert comp.how["my-pd"].startswith("one by one")
+    assert comp.how["my-pd"] == comp.how["ekf+my-pd"] == "compiled batch"
     # the pairs are paired: the same seed keys per seed index for every controller
     keys = [k for k in comp.plan.keys]
     first = df[df["seed"] == 0][keys].drop_duplicates()

@@ -61,10 +61,14 @@ Compiled form.  A block may also supply ``compiled()``, returning a
 The readable state of a block with a compiled form is a 1-D float array of
 ``state_size`` numbers, and the compiled function writes its outputs and
 nothing else.  :func:`check_controller` checks that the two forms agree on
-random inputs (relative 1e-9); the compiled sampled loop does not run plugin
-kernels yet (a plugin runs on the readable loop, and the engine line says so).
-``compiled()`` is called only when a compiled form is needed, so a plugin's
-numba module is imported then and not before.
+random inputs (relative 1e-9).  The compiled sampled loop and its batches run a
+block's compiled form, a plugin's exactly as a built-in's
+(``shiptrack.sim.compiled.generated``: one small driver per controller and observer
+pair, compiled once and cached, keyed on the sources of the blocks' modules, so a
+changed plugin is compiled again and never runs stale); a block without one runs on
+the readable loop, and the engine line says so.  ``compiled()`` is called only when
+a compiled form is needed, so a plugin's numba module is imported then and not
+before.
 
 This module imports nothing from shiptrack but :mod:`shiptrack.checker` (which
 imports nothing from shiptrack): every floor may use it.
@@ -436,16 +440,35 @@ class CompiledForm:
     ----------
     function : callable
         The controller's ``step`` or the observer's ``update`` (module
-        docstring: the signatures).
+        docstring: the signatures): a numba ``njit`` function (``cache=True``
+        recommended), defined at the top level of an importable module, which the
+        compiled loop imports by its module and name.
     params : ndarray
         Its ``params: float64[:]`` argument.
     state_size : int
         Length of the state array.
+    initial_state : ndarray, optional
+        The compiled form's first state (``state_size`` numbers); default the
+        block's ``initial_state()`` as a float array.
+    status : int, optional
+        Index in the state of an end code the step writes (0: go on; the codes of
+        ``shiptrack.sim.compiled.sampled_kernels.END_*``); default none (the block
+        never ends a run).
+    signals : mapping of str to (int, int), optional
+        Per-tick signals read from the state after each step: ``{name: (start,
+        length)}`` (at most 9 numbers in all), recorded as ``result.signals[name]``.
+    counters : mapping of str to int, optional
+        ``{name: index}`` of counters in the final state, for ``result.stats``
+        (an observer's as ``observer.NAME``).
     """
 
     function: Callable[..., None]
     params: Any
     state_size: int
+    initial_state: Any = None
+    status: int | None = None
+    signals: Mapping[str, tuple[int, int]] = field(default_factory=dict)
+    counters: Mapping[str, int] = field(default_factory=dict)
 
 
 def check_controller(obj: Any, *, trials: int = 20, seed: int = 0) -> list[str]:

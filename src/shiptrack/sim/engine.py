@@ -188,7 +188,9 @@ def _simulate_sampled(scenario: Any, progress: Callable[[float, float], None] | 
         from shiptrack.sim.compiled.policy import ensure_compiled
         from shiptrack.sim.compiled.sampled import simulate_sampled_compiled as run
 
-        ensure_compiled("sampled")  # loaded from numba's cache, or compiled now (once)
+        # loaded from numba's cache, or compiled now (once): the loop and this scenario's
+        # controller and observer
+        ensure_compiled("sampled", problem=scenario)
     else:
         from shiptrack.sim.sampled_loop import simulate_sampled as run
 

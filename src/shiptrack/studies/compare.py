@@ -446,7 +446,7 @@ def _simulate(scenarios: list[Any], progress: Callable[[int, int], None] | None)
             from shiptrack.sim.compiled.batch import simulate_batch
             from shiptrack.sim.compiled.policy import ensure_compiled
 
-            ensure_compiled("sampled")
+            ensure_compiled("sampled", problem=scenarios[0], batch=True)
             batch = simulate_batch(scenarios, store="grid", progress=progress)
             if batch.interrupted or batch.runs is None or any(r is None for r in batch.runs):
                 raise KeyboardInterrupt

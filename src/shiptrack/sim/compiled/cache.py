@@ -67,6 +67,11 @@ SHARED_MODULES: tuple[str, ...] = ("shiptrack.sim.compiled.equations",)
 #: shared equations: stamped into its marker and flushed with its kernel module.
 EXTRA_MODULES: dict[str, tuple[str, ...]] = {
     "continuous": ("shiptrack.sim.compiled.derived",),
+    # the built-in blocks' compiled forms (they call the loop's reference and the shared
+    # equations); the generated drivers of a pair are named by their sources instead
+    # (shiptrack.sim.compiled.generated)
+    "sampled": tuple(f"shiptrack.sim.compiled.blocks.{name}" for name in
+                     ("_observer", "atan", "fullstate", "passive", "ekf", "highgain")),
 }
 GROUPS: tuple[str, ...] = tuple(KERNEL_MODULES)
 #: The numba functions an engine's warm path loads from numba's cache (the others are
@@ -74,8 +79,10 @@ GROUPS: tuple[str, ...] = tuple(KERNEL_MODULES)
 ENTRY_POINTS: dict[str, tuple[tuple[str, str], ...]] = {
     "continuous": (("shiptrack.sim.compiled.kernels", "integrate"),
                    ("shiptrack.sim.compiled.derived", "derived_table")),
-    "sampled": (("shiptrack.sim.compiled.sampled_kernels", "run_one"),
-                ("shiptrack.sim.compiled.sampled_kernels", "run_batch")),
+    # the loop's own kernels, which every controller and observer pair's driver calls
+    "sampled": tuple(("shiptrack.sim.compiled.sampled_kernels", name) for name in
+                     ("read_sensors", "controller_input", "begin_hold", "cut_points",
+                      "integrate_hold", "end_hold", "loop_buffers", "finish_run")),
 }
 
 #: Groups :func:`ensure_fresh` has already checked in this process.

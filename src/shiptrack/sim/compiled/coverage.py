@@ -23,13 +23,13 @@ def unsupported_continuous(scenario: Problem) -> str | None:
 
 
 def _plugin_reason(setup: object) -> str | None:
-    """Why a plugin block runs on the readable loop (``setup.plugins``), or None."""
+    """Why a plugin block runs on the readable loop (``setup.plugins``: one without a
+    compiled form), or None."""
     for info in getattr(setup, "plugins", ()):
         block = getattr(setup, info["role"], None)
-        form = ("has no compiled form" if getattr(block, "compiled", None) is None else
-                "has a compiled form, which the compiled loop does not run yet")
-        return (f"the plugin {info['role']} \"{info['name']}\" ({info['package']} "
-                f"{info['version']}) {form}")
+        if getattr(block, "compiled", None) is None:
+            return (f"the plugin {info['role']} \"{info['name']}\" ({info['package']} "
+                    f"{info['version']}) has no compiled form")
     return None
 
 
@@ -49,8 +49,10 @@ def unsupported(scenario: Problem) -> str | None:
     baselines (:class:`~shiptrack.control.baselines.SampledFullState` of
     ``PDFeedForward``, ``PIDFeedForward`` or ``Backstepping``) and the observers
     (``scenario.sampled.observer``: ``PassiveObserver``, ``ExtendedKalmanFilter``,
-    ``HighGainObserver``).  A user subclass of any of them is never run compiled,
-    nor is a plugin block (``scenario.sampled.plugins``: the reason names it).
+    ``HighGainObserver``), and any block with a compiled form (``compiled()``, a
+    plugin's: ``scenario.sampled.plugins``), run the same way.  A user subclass of a
+    built-in is never run compiled, nor is a plugin block without a compiled form
+    (the reason names it).
     The continuous full-state loop (``scenario.law``) is readable only.
     """
     from shiptrack.world.reference import Line, Sinusoid

@@ -30,6 +30,7 @@ import importlib.util
 import logging
 import sys
 from contextlib import nullcontext
+from typing import Any
 
 from shiptrack.sim.compiled.cache import mark_compiled, marker_path
 from shiptrack.sim.compiled.coverage import unsupported
@@ -51,7 +52,7 @@ _WARM_UP = {
 #: running): ``time shiptrack run paper-fig1`` 14.0 s cold (13.7 s of CPU) against 1.5 s
 #: warm; ``python -m shiptrack.sim.compiled.compile`` 78 s for the sampled-data loop
 #: (44 s of CPU: one core compiles).
-COMPILE_SECONDS = {"continuous": "15-30 s", "sampled": "45-80 s"}
+COMPILE_SECONDS = {"continuous": "15-30 s", "sampled": "25-45 s"}
 _NAMES = {"continuous": "continuous loop (Radau IIA)", "sampled": "sampled-data loop"}
 #: Groups :func:`ensure_compiled` made ready in this process.
 _READY: dict[str, str] = {}
@@ -87,7 +88,8 @@ def _notice(message: str) -> None:
         print(message, file=sys.stderr, flush=True)
 
 
-def ensure_compiled(group: str = "continuous", *, announce: bool = True) -> str:
+def ensure_compiled(group: str = "continuous", *, announce: bool = True, problem: Any = None,
+                    batch: bool = False) -> str:
     """Make ``group``'s compiled engine ready in this process; compile it if need be.
 
     Loads the kernels from numba's disk cache, or compiles them in the
@@ -107,6 +109,13 @@ def ensure_compiled(group: str = "continuous", *, announce: bool = True) -> str:
     announce : bool
         Print the line that announces a foreground compile (``shiptrack compile``
         prints its own).
+    problem : Scenario, optional
+        ``"sampled"``: the scenario about to run, whose controller and observer
+        driver is compiled (:func:`shiptrack.sim.compiled.sampled.warm_up`); default
+        the atan law's.
+    batch : bool
+        ``"sampled"``: compile the batch driver (``run_batch``) instead of the
+        single-run one.
 
     Returns
     -------
@@ -126,6 +135,13 @@ def ensure_compiled(group: str = "continuous", *, announce: bool = True) -> str:
     had_marker = marker is not None and marker.exists()
     repaired = cache.ensure_fresh(group) and had_marker  # else: flushed a stale cache
     cold = not cache.disk_cache(group) or bool(cache.check_cache(group))
+
+    def warm() -> None:
+        if group == "sampled":
+            module.warm_up(problem=problem, batch=batch)
+        else:
+            module.warm_up()
+
     name = _NAMES.get(group, group)
     if cold and announce:
         _notice(f"shiptrack: compiling the compiled {name} once (about "
@@ -135,7 +151,7 @@ def ensure_compiled(group: str = "continuous", *, announce: bool = True) -> str:
                 f"{COMPILE_SECONDS.get(group, '10-40 s')}), without a disk cache")
     try:
         with bar(f"compiling the {name}") if cold else nullcontext():
-            module.warm_up()
+            warm()
     except Exception as exc:
         if cold:
             raise  # compiled afresh: a genuine error, not the cache
@@ -144,7 +160,7 @@ def ensure_compiled(group: str = "continuous", *, announce: bool = True) -> str:
                     f"again (about {COMPILE_SECONDS.get(group, '10-40 s')})")
         cache.discard(group)
         with bar(f"compiling the {name}"):
-            module.warm_up()
+            warm()
         cold = repaired = True
     if not cache.disk_cache(group):
         state = "compiled without a disk cache"

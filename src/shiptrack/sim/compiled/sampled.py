@@ -70,15 +70,14 @@ __all__ = [
     "METHODS",
     "tableau",
     "pack_plant",
-    "pack_controller",
-    "pack_fullstate",
-    "pack_observer",
+    "pack_blocks",
     "pack_actuators",
     "pack_environment",
     "pack_sensor",
     "pack_run",
     "stack_runs",
     "run_packed",
+    "driver_of",
     "unpack_result",
     "simulate_sampled_compiled",
     "simulate_sampled_many",
@@ -100,38 +99,63 @@ def _cache_index_exists(dispatcher: Any) -> bool:
 
 
 def is_compiled() -> bool:
-    """True when both drivers (:func:`run_one`, :func:`run_batch`) are in numba's disk cache."""
+    """True when the loop's own kernels (those of every controller and observer pair:
+    :data:`shiptrack.sim.compiled.cache.ENTRY_POINTS`) are in numba's disk cache.
+
+    A pair's small driver (:mod:`shiptrack.sim.compiled.generated`) is compiled on its
+    first run, in a few seconds.
+    """
+    from shiptrack.sim.compiled.cache import ENTRY_POINTS
+
     k = _kernels()
-    return _cache_index_exists(k.run_one) and _cache_index_exists(k.run_batch)
+    return all(_cache_index_exists(getattr(k, name)) for _, name in ENTRY_POINTS["sampled"])
 
 
-def warm_up() -> float:
+def warm_up(problem: Any = None, batch: bool = False) -> float:
     """Load (or compile, on the very first call) the sampled kernels; returns seconds taken.
 
-    Runs a one-second sampled loop with every block once through the single-run
-    driver and once through the batch driver.
+    Runs ``problem``'s sampled blocks (a scenario the compiled loop covers) for two
+    ticks, or, without one, a one-second loop with every loop block (sensors with
+    latency and a gyro, thrusters, current, wind, waves, the random force) and the
+    atan law: through the single-run driver, or the batch driver with ``batch``.  So
+    the first run compiles the loop (once for every pair) and the driver of its own
+    controller and observer only; other pairs and the other driver are compiled on
+    their first use (each on its own, and cached).
     """
+    import dataclasses
+
     from shiptrack.world.environment import ConstantCurrent, Environment, Waves, Wind
     from shiptrack.world.vessel_library import load
 
     start = time.perf_counter()
     ensure_fresh("sampled")
-    rec = load("monohull-32m")
-    ctrl = SampledController(AtanTracking(rec.vessel(), -1.5), Line([0, 0, 0], [1, 0, 0]), 0.1)
-    env = Environment(current=ConstantCurrent(0.1, 0.0), wind=Wind(5.0, 1.0, seed=1),
-                      waves=Waves(hs=1.0, tp=6.0, seed=2, n_components=4),
-                      random_force=RandomHeldForce(1e3, 0.5, 3),
-                      wind_coefficients=rec.wind, hull=rec.hull)
-    sensors = SensorSuite(gnss=Gnss(noise_std=0.1, latency=0.05, seed=4),
-                          compass=Compass(noise_std=0.01, seed=5),
-                          gyro=YawRateGyro(noise_std=0.001, seed=6))
-    run = dict(controller=ctrl, plant=rec.plant(), eta0=[1.0, 0.0, 0.0], nu0=[0.0, 0.0, 0.0],
-               sensors=sensors, actuators=Actuators(1e5, 1e5, 0.5), environment=env,
-               options=LoopOptions(t_final=1.0))
-    simulate_sampled_many([run, run], parallel=True)
-    kw = dict(run)
-    simulate_sampled_compiled(kw.pop("controller"), kw.pop("plant"), kw.pop("eta0"),
-                              kw.pop("nu0"), **kw)
+    setup = getattr(problem, "sampled", None)
+    if setup is not None and unsupported_problem(problem) is None:
+        opts = dataclasses.replace(setup.options, t_final=2 * setup.controller.period)
+        run = dict(controller=setup.controller, plant=setup.plant, eta0=problem.eta0,
+                   nu0=problem.nu0, sensors=setup.sensors, actuators=setup.actuators,
+                   environment=setup.environment, options=opts, reference=problem.reference,
+                   observer=getattr(setup, "observer", None))
+    else:
+        rec = load("monohull-32m")
+        ctrl = SampledController(AtanTracking(rec.vessel(), -1.5), Line([0, 0, 0], [1, 0, 0]),
+                                 0.1)
+        env = Environment(current=ConstantCurrent(0.1, 0.0), wind=Wind(5.0, 1.0, seed=1),
+                          waves=Waves(hs=1.0, tp=6.0, seed=2, n_components=4),
+                          random_force=RandomHeldForce(1e3, 0.5, 3),
+                          wind_coefficients=rec.wind, hull=rec.hull)
+        sensors = SensorSuite(gnss=Gnss(noise_std=0.1, latency=0.05, seed=4),
+                              compass=Compass(noise_std=0.01, seed=5),
+                              gyro=YawRateGyro(noise_std=0.001, seed=6))
+        run = dict(controller=ctrl, plant=rec.plant(), eta0=[1.0, 0.0, 0.0],
+                   nu0=[0.0, 0.0, 0.0], sensors=sensors, actuators=Actuators(1e5, 1e5, 0.5),
+                   environment=env, options=LoopOptions(t_final=1.0))
+    if batch:
+        simulate_sampled_many([run, run], parallel=True)
+    else:
+        kw = dict(run)
+        simulate_sampled_compiled(kw.pop("controller"), kw.pop("plant"), kw.pop("eta0"),
+                                  kw.pop("nu0"), **kw)
     return time.perf_counter() - start
 
 
@@ -187,40 +211,61 @@ def tableau(method: str) -> tuple[Array, Array, Array, Array, Array, int, bool]:
     return _TABLEAUX[method]
 
 
-def _baseline_types() -> tuple[dict[type, int], dict[type, int], type | None]:
-    """``({law class: CT_*}, {observer class: OT_*}, SampledFullState)`` of the blocks
-    the compiled loop implements (exact types); empty where the modules are absent."""
-    k = _kernels()
-    laws: dict[type, int] = {}
-    observers: dict[type, int] = {}
-    adapter = None
-    try:
-        from shiptrack.control import baselines
-    except ImportError:
-        baselines = None
-    if baselines is not None:
-        for name, code in (("PDFeedForward", k.CT_PD), ("Backstepping", k.CT_BACKSTEPPING),
-                           ("PIDFeedForward", k.CT_PID)):
-            cls = getattr(baselines, name, None)
-            if cls is not None:
-                laws[cls] = code
-        adapter = getattr(baselines, "SampledFullState", None)
-    try:
-        from shiptrack.control import observers as obs
-    except ImportError:
-        obs = None
-    if obs is not None:
-        for name, code in (("PassiveObserver", k.OT_PASSIVE), ("ExtendedKalmanFilter", k.OT_EKF),
-                           ("HighGainObserver", k.OT_HIGHGAIN)):
-            cls = getattr(obs, name, None)
-            if cls is not None:
-                observers[cls] = code
-    return laws, observers, adapter
+def _form(block: Any) -> Any:
+    from shiptrack.sim.compiled.blocks import compiled_form
+
+    return compiled_form(block)
 
 
-def _is_fullstate(controller: Any) -> bool:
-    _, _, adapter = _baseline_types()
-    return adapter is not None and type(controller) is adapter
+def _builtin(block: Any) -> bool:
+    from shiptrack.sim.compiled.blocks import builtin_module
+
+    return builtin_module(block) is not None
+
+
+def _block_reason(block: Any, role: str) -> str | None:
+    """Why ``block`` (a controller or observer) has no compiled form the loop can run."""
+    from shiptrack.blocks import inputs_of
+
+    readable_only = getattr(type(block), "readable_only", None)
+    if isinstance(readable_only, str) and readable_only:  # e.g. the NMPC law (CasADi)
+        return readable_only
+    if _builtin(block):
+        model = getattr(block, "vessel", None)
+        if model is None and role == "controller":
+            law = getattr(block, "law", None) or getattr(block, "controller", None)
+            model = getattr(law, "vessel", None)
+        if model is not None and type(model) is not Vessel:
+            what = "the nominal model" if role == "controller" else "the observer's model"
+            return f"{what} must be a Vessel, got {type(model).__name__}"
+    elif getattr(block, "compiled", None) is None:
+        if role == "controller":
+            if type(block).__module__ == "shiptrack.control.baselines":
+                law = getattr(block, "law", None)
+                return ("controller.law must be exactly one of PDFeedForward, PIDFeedForward, "
+                        f"Backstepping, got {type(law).__name__}")
+            if type(block).__module__ == "shiptrack.control.sampled":
+                return ("controller.controller must be AtanTracking, got "
+                        f"{type(getattr(block, 'controller', None)).__name__}")
+            return (f"the controller {type(block).__name__} has no compiled form (compiled(), "
+                    "shiptrack.blocks.CompiledForm); the built-ins are SampledController, "
+                    "SampledFullState")
+        return (f"the observer must be exactly one of PassiveObserver, ExtendedKalmanFilter, "
+                f"HighGainObserver, or have a compiled form, got {type(block).__name__}")
+    if role == "controller":
+        if type(block).__module__ == "shiptrack.control.sampled":
+            law = block.controller
+            if type(law) is not AtanTracking:
+                return f"controller.controller must be AtanTracking, got {type(law).__name__}"
+        inputs_of(block)  # a clear error for a bad ``inputs``
+        ref = getattr(block, "reference", None)
+        if ref is not None and type(ref) not in (Sinusoid, Line):
+            return ("the compiled loop supports Sinusoid and Line references, got "
+                    f"{type(ref).__name__}")
+        model = getattr(block, "actuator_model", None)
+        if model is not None and type(model) is not Actuators:
+            return f"controller.actuator_model must be Actuators, got {type(model).__name__}"
+    return None
 
 
 def uncovered_run(
@@ -229,23 +274,19 @@ def uncovered_run(
 ) -> str | None:
     """:func:`covers`, plus the recorded ``reference`` (Sinusoid or Line) and the observer.
 
-    An observer is covered when its exact type is a built-in one
-    (:mod:`shiptrack.control.observers`' ``PassiveObserver``,
-    ``ExtendedKalmanFilter``, ``HighGainObserver``) and the controller is a
-    full-state law (``SampledFullState``), the only kind that takes an estimate.
+    An observer is covered when it has a compiled form (a built-in one of
+    :mod:`shiptrack.control.observers` by exact type, or a block with
+    ``compiled()``) and the controller takes the state (``inputs = "state"``), the
+    only kind that takes an estimate.
     """
+    from shiptrack.blocks import inputs_of
+
     reason = covers(controller, plant, sensors, actuators, environment)
     if reason is None and observer is not None:
-        _, observers, _ = _baseline_types()
-        if type(observer) not in observers:
-            reason = (f"the observer must be exactly one of "
-                      f"{', '.join(c.__name__ for c in observers) or 'the built-in observers'}"
-                      f", got {type(observer).__name__}")
-        elif not _is_fullstate(controller):
+        reason = _block_reason(observer, "observer")
+        if reason is None and inputs_of(controller) != "state":
             reason = (f"an observer ({type(observer).__name__}) feeds a full-state "
                       f"controller; {type(controller).__name__} takes measurements")
-        elif hasattr(observer, "vessel") and type(observer.vessel) is not Vessel:
-            reason = f"the observer's model must be a Vessel, got {type(observer.vessel).__name__}"
     if reason is None and reference is not None and type(reference) not in (Sinusoid, Line):
         reason = ("the recorded reference must be a Sinusoid or Line, got "
                   f"{type(reference).__name__}")
@@ -256,41 +297,19 @@ def covers(
     controller: Any, plant: Any, sensors: Any = None, actuators: Any = None,
     environment: Any = None,
 ) -> str | None:
-    """None when the compiled loop implements every block, else a one-line reason.
+    """None when the compiled loop runs every block, else a one-line reason.
 
-    Exact types only (``type(x) is Gnss``): the compiled loop re-implements
-    the blocks' methods, so a subclass with its own method must run on the
-    readable loop.  A controller class with a ``readable_only`` string (the
-    NMPC law of :mod:`shiptrack.control.nmpc`, which calls CasADi) gives that
-    string as the reason.
+    The controller needs a compiled form: a built-in block by its exact type
+    (:mod:`shiptrack.sim.compiled.blocks`), or a block with ``compiled()`` (a
+    plugin's), run the same way.  The loop's other blocks by exact type
+    (``type(x) is Gnss``): the compiled loop re-implements their methods, so a
+    subclass with its own method must run on the readable loop.  A controller class
+    with a ``readable_only`` string (the NMPC law of :mod:`shiptrack.control.nmpc`,
+    which calls CasADi) gives that string as the reason.
     """
-    readable_only = getattr(type(controller), "readable_only", None)
-    if isinstance(readable_only, str) and readable_only:  # e.g. the NMPC law (CasADi)
-        return readable_only
-    laws, _, adapter = _baseline_types()
-    if adapter is not None and type(controller) is adapter:
-        law = controller.law
-        if type(law) not in laws:
-            allowed = ", ".join(c.__name__ for c in laws)
-            return f"controller.law must be exactly one of {allowed}, got {type(law).__name__}"
-        model = getattr(controller, "actuator_model", None)
-        if model is not None and type(model) is not Actuators:
-            return ("controller.actuator_model must be Actuators, got "
-                    f"{type(model).__name__}")
-        ref = law.reference
-    elif type(controller) is not SampledController:
-        names = "a SampledController" + (" or SampledFullState" if adapter is not None else "")
-        return f"controller must be {names}, got {type(controller).__name__}"
-    else:
-        law = controller.controller
-        if type(law) is not AtanTracking:
-            return f"controller.controller must be AtanTracking, got {type(law).__name__}"
-        ref = controller.reference
-    if type(law.vessel) is not Vessel:
-        return f"the nominal model must be a Vessel, got {type(law.vessel).__name__}"
-    if type(ref) not in (Sinusoid, Line):
-        return ("the compiled loop supports Sinusoid and Line references, got "
-                f"{type(ref).__name__}")
+    reason = _block_reason(controller, "controller")
+    if reason is not None:
+        return reason
     if type(plant) not in (Plant, Vessel):
         return f"plant must be a Plant or Vessel, got {type(plant).__name__}"
     if sensors is not None:
@@ -321,12 +340,6 @@ def covers(
     return None
 
 
-def _reference_params(ref: Sinusoid | Line) -> Array:
-    if type(ref) is Sinusoid:
-        return np.concatenate((ref.offset, np.zeros(3), ref.amplitude, ref.omega, ref.phase))
-    return np.concatenate((ref.start, ref.velocity, np.zeros(9)))
-
-
 def pack_plant(p: Array, plant: Plant) -> None:
     """Write the true ship's ``M``, ``M^-1``, ``D``, ``D_abs``, ``D_sq`` into ``p`` (row-major)."""
     k = _kernels()
@@ -337,114 +350,57 @@ def pack_plant(p: Array, plant: Plant) -> None:
     p[k.P_DSQ:k.P_DSQ + 27] = plant.D_sq.ravel()
 
 
-def _diag3(value: Any, name: str) -> Array:
-    """A gain given as a number, 3 numbers or a diagonal 3x3 matrix, as its 3 diagonal entries."""
-    a = np.asarray(value, dtype=float)
-    if a.ndim == 0:
-        return np.full(3, float(a))
-    if a.shape == (3,):
-        return a
-    if a.shape == (3, 3) and np.array_equal(a, np.diag(np.diag(a))):
-        return np.diag(a).copy()
-    raise TypeError(f"{name}: the compiled loop takes diagonal gains, got shape {a.shape}")
+def _initial(form: Any, block: Any) -> Array:
+    """The compiled form's first state, checked: ``state_size`` floats."""
+    state = form.initial_state if form.initial_state is not None else block.initial_state()
+    arr = np.zeros(0) if state is None else np.asarray(state, dtype=float)
+    if arr.shape != (int(form.state_size),):
+        raise TypeError(f"{type(block).__name__}: a compiled form's first state must be "
+                        f"state_size = {form.state_size} floats, got shape {arr.shape}")
+    return np.ascontiguousarray(arr)
 
 
-def pack_fullstate(p: Array, controller: Any) -> None:
-    """Write a ``SampledFullState`` (its law's type, gains, nominal model, reference, period,
-    PID's anti-windup, the controller's copy of the thrusters)."""
+def pack_blocks(p: Array, controller: Any, observer: Any = None) -> dict[str, Any]:
+    """The controller's and the observer's compiled forms, packed for the driver.
+
+    Writes the period, the controller's reference (``P_CREF``, its input ``y``) and its
+    copy of the thrusters (``P_CACT``) into ``p``; returns ``cform``, ``oform`` (None
+    without an observer), their ``cpar``, ``opar``, ``cini``, ``oini``, ``blk``
+    (``B_*``) and ``pair`` (the two functions and whether the controller takes the
+    state: what selects the driver, :mod:`shiptrack.sim.compiled.generated`).
+    """
+    from shiptrack.blocks import inputs_of
+
     k = _kernels()
-    laws, _, _ = _baseline_types()
-    law = controller.law
-    code = laws[type(law)]
-    p[k.P_CTYPE] = code
-    p[k.P_MC:k.P_MC + 9] = np.asarray(law.vessel.M, dtype=float).ravel()
-    p[k.P_DC:k.P_DC + 9] = np.asarray(law.vessel.D, dtype=float).ravel()
+    cform = _form(controller)
+    oform = None if observer is None else _form(observer)
     p[k.P_H] = controller.period
-    p[k.P_REF:k.P_REF + 15] = _reference_params(law.reference)
-    p[k.P_KP:k.P_KP + 3] = _diag3(law.kp, "kp")
-    p[k.P_KD:k.P_KD + 3] = _diag3(law.kd, "kd")
-    if code == k.CT_BACKSTEPPING:
-        p[k.P_LAM:k.P_LAM + 3] = _diag3(law.lam, "lam")
-    if code == k.CT_PID:
-        p[k.P_KI:k.P_KI + 3] = _diag3(law.ki, "ki")
-        if law.anti_windup:
-            p[k.P_AW] = 1.0
-            p[k.P_AWLIM:k.P_AWLIM + 3] = law.limit
-            p[k.P_AWTT:k.P_AWTT + 3] = law.tracking_time
-            p[k.P_MINVC:k.P_MINVC + 9] = np.asarray(law.vessel.M_inv, dtype=float).ravel()
-    model = controller.actuator_model
+    p[k.P_CREF:k.P_CREF + 15] = k.reference_params(getattr(controller, "reference", None))
+    model = getattr(controller, "actuator_model", None)
     if model is not None:
         p[k.P_CACT] = 1.0
         p[k.P_CACT + 1:k.P_CACT + 4] = model.limit
         p[k.P_CACT + 4:k.P_CACT + 7] = model.rate_limit
         p[k.P_CACT + 7:k.P_CACT + 10] = model.time_constant
-
-
-def pack_observer(p: Array, observer: Any) -> None:
-    """Write an observer (type, nominal model, period, gains) into ``p`` (``P_OBS`` block).
-
-    The fields are the block's own (:mod:`shiptrack.control.observers`): the
-    passive observer's ``K2``, ``K3``, ``K4``, ``T_b``, ``K1``, ``wave_frequency``,
-    ``wave_damping``; the EKF's ``position_std``, ``heading_std``, ``process_std``,
-    ``initial_velocity_std``; the high-gain observer's ``omega``; both RK4
-    observers use the module's ``N_SUB`` substeps.
-    """
-    from shiptrack.control import observers as obs
-
-    k = _kernels()
-    _, observers, _ = _baseline_types()
-    code = observers[type(observer)]
-    p[k.P_OTYPE] = code
-    o = k.P_OBS
-    vessel = getattr(observer, "vessel", None)
-    if vessel is not None:
-        p[o + k.OB_M:o + k.OB_M + 9] = np.asarray(vessel.M, dtype=float).ravel()
-        p[o + k.OB_MINV:o + k.OB_MINV + 9] = np.asarray(vessel.M_inv, dtype=float).ravel()
-        p[o + k.OB_D:o + k.OB_D + 9] = np.asarray(vessel.D, dtype=float).ravel()
-    p[o + k.OB_H] = observer.period
-    if code == k.OT_PASSIVE:
-        p[o + k.PO_NSUB] = obs.N_SUB
-        for name, off in (("K2", k.PO_K2), ("K3", k.PO_K3), ("K4", k.PO_K4),
-                          ("T_b", k.PO_TB)):
-            p[o + off:o + off + 3] = _diag3(getattr(observer, name), name)
-        p[o + k.PO_COR] = 1.0 if getattr(observer, "coriolis", False) else 0.0
-        if observer.wave_filter:
-            p[o + k.PO_WAVE] = 1.0
-            p[o + k.PO_K1:o + k.PO_K1 + 6] = np.asarray(observer.K1, dtype=float).reshape(6)
-            p[o + k.PO_W0] = observer.wave_frequency
-            p[o + k.PO_LAM] = observer.wave_damping
-    elif code == k.OT_EKF:
-        p[o + k.PE_NSUB] = obs.N_SUB
-        p[o + k.PE_SIG:o + k.PE_SIG + 3] = (observer.position_std, observer.position_std,
-                                            observer.heading_std)
-        p[o + k.PE_PROC:o + k.PE_PROC + 3] = _diag3(observer.process_std, "process_std")
-        p[o + k.PE_IVS:o + k.PE_IVS + 3] = _diag3(observer.initial_velocity_std,
-                                                  "initial_velocity_std")
-        p[o + k.PE_BPROC:o + k.PE_BPROC + 3] = _diag3(observer.bias_std, "bias_std")
-        p[o + k.PE_BINV:o + k.PE_BINV + 3] = 1.0 / np.asarray(observer.bias_time, dtype=float)
-        p[o + k.PE_IBS:o + k.PE_IBS + 3] = _diag3(observer.initial_bias_std,
-                                                  "initial_bias_std")
-    else:
-        p[o + k.PH_OMEGA:o + k.PH_OMEGA + 3] = _diag3(observer.omega, "omega")
-
-
-def pack_controller(p: Array, controller: SampledController) -> None:
-    """Write the controller (nominal ``M``, ``D``, ``k2``, period, policies, reference)."""
-    k = _kernels()
-    if _is_fullstate(controller):
-        pack_fullstate(p, controller)
-        return
-    p[k.P_CTYPE] = k.CT_ATAN
-    vessel = controller.controller.vessel
-    p[k.P_MC:k.P_MC + 9] = np.asarray(vessel.M, dtype=float).ravel()
-    p[k.P_DC:k.P_DC + 9] = np.asarray(vessel.D, dtype=float).ravel()
-    p[k.P_K2] = controller.k2
-    p[k.P_H] = controller.period
-    p[k.P_GAIN] = 0.0 if controller.gain_form == "implicit" else 1.0
-    p[k.P_DROP] = 0.0 if controller.dropout_policy == "predict" else 1.0
-    p[k.P_SING] = 0.0 if controller.singular_policy == "clip" else 1.0
-    p[k.P_MARGIN] = controller.singular_margin
-    p[k.P_REF:k.P_REF + 15] = _reference_params(controller.reference)
+    blk = np.zeros(k.N_BLK, dtype=np.int64)
+    cpar = np.ascontiguousarray(np.asarray(cform.params, dtype=float).ravel())
+    opar = (np.zeros(0) if oform is None else
+            np.ascontiguousarray(np.asarray(oform.params, dtype=float).ravel()))
+    cini = _initial(cform, controller)
+    oini = np.zeros(0) if oform is None else _initial(oform, observer)
+    blk[k.B_NCP], blk[k.B_NOP], blk[k.B_NCS], blk[k.B_NOS] = (cpar.size, opar.size,
+                                                              cini.size, oini.size)
+    blk[k.B_CSTATUS] = -1 if cform.status is None else int(cform.status)
+    sig = [start + i for start, n in cform.signals.values() for i in range(n)]
+    if len(sig) > k.N_SIG or any(not 0 <= i < cini.size for i in sig):
+        raise TypeError(f"{type(controller).__name__}: a compiled form records at most "
+                        f"{k.N_SIG} signals, each inside its state; got {dict(cform.signals)}")
+    blk[k.B_NSIG] = len(sig)
+    blk[k.B_SIG:k.B_SIG + len(sig)] = sig
+    pair = (cform.function, None if oform is None else oform.function,
+            inputs_of(controller) == "state")
+    return dict(cform=cform, oform=oform, cpar=cpar, opar=opar, cini=cini, oini=oini,
+                blk=blk, pair=pair)
 
 
 def pack_actuators(p: Array, actuators: Actuators | None) -> None:
@@ -551,7 +507,10 @@ def pack_run(
     if reason is not None:
         raise TypeError(f"the compiled sampled loop does not cover this run: {reason}")
     if reference is None:
-        reference = controller.law.reference if _is_fullstate(controller) else controller.reference
+        reference = getattr(controller, "reference", None)
+        if reference is None:
+            raise TypeError("the compiled loop records the error against a reference: give "
+                            "reference= (the controller has none)")
     opts = options or LoopOptions()
     if opts.method not in METHODS:
         raise ValueError(f"the compiled loop integrates with an explicit pair {METHODS}; "
@@ -568,12 +527,9 @@ def pack_run(
 
     p = np.zeros(k.N_PAR)
     pack_plant(p, plant)
-    pack_controller(p, controller)
+    blocks = pack_blocks(p, controller, observer)
     pack_actuators(p, actuators)
-    p[k.P_OTYPE] = k.OT_NONE
-    if observer is not None:
-        pack_observer(p, observer)
-    p[k.P_REFR:k.P_REFR + 15] = _reference_params(reference)
+    p[k.P_REFR:k.P_REFR + 15] = k.reference_params(reference)
     wave, wind, cur, rfb, rfv = pack_environment(p, env)
 
     reals = []
@@ -607,7 +563,7 @@ def pack_run(
     p[k.P_DOP] = 1.0 if dop else 0.0
     return dict(par=p, wave=wave, wind=wind, cur=cur, rfb=rfb, rfv=rfv, sens=sens,
                 method=opts.method, n_ticks=n_ticks, controller=controller, plant=plant,
-                options=opts, observer=observer,
+                options=opts, observer=observer, **blocks,
                 sensors=[n for n, r in zip(("gnss", "compass", "gyro"), reals, strict=True)
                          if r is not None])
 
@@ -615,8 +571,9 @@ def pack_run(
 def stack_runs(packs: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Stack packed runs into zero-padded batch arrays (one row per run) and outputs.
 
-    All runs must use the same integration method.  The outputs ``out``
-    (NaN-filled), ``info`` and ``finfo`` are preallocated here.
+    All runs must use the same integration method and the same controller and
+    observer kernels (one driver).  The outputs ``out`` (NaN-filled), ``info``,
+    ``finfo`` and the blocks' final states ``cfin``, ``ofin`` are preallocated here.
     """
     k = _kernels()
     if not packs:
@@ -624,6 +581,10 @@ def stack_runs(packs: Sequence[dict[str, Any]]) -> dict[str, Any]:
     methods = {pk["method"] for pk in packs}
     if len(methods) != 1:
         raise ValueError(f"all runs of a batch must use one method, got {sorted(methods)}")
+    pairs = {_pair_key(pk) for pk in packs}
+    if len(pairs) != 1:
+        raise ValueError("all runs of a batch must use one controller and observer kernel "
+                         "(simulate_sampled_many groups them)")
     n = len(packs)
 
     def pad(name: str, shape_tail: tuple[int, ...]) -> Array:
@@ -639,15 +600,31 @@ def stack_runs(packs: Sequence[dict[str, Any]]) -> dict[str, Any]:
     for i, pk in enumerate(packs):
         rfv[i, :pk["rfv"].shape[0]] = pk["rfv"]
     n_ticks = max(pk["n_ticks"] for pk in packs)
+    cini, oini = pad("cini", ()), pad("oini", ())
     return dict(
         par=np.stack([pk["par"] for pk in packs]),
         wave=pad("wave", (4,)), wind=pad("wind", (3,)), cur=pad("cur", (3,)),
         rfb=pad("rfb", ()), rfv=rfv, sens=pad("sens", (3, 7)),
-        method=packs[0]["method"],
+        cpar=pad("cpar", ()), opar=pad("opar", ()), cini=cini, oini=oini,
+        blk=np.stack([pk["blk"] for pk in packs]),
+        method=packs[0]["method"], pair=packs[0]["pair"],
         out=np.full((n, n_ticks, k.N_COLS), np.nan),
         info=np.zeros((n, k.N_INFO), dtype=np.int64),
         finfo=np.zeros((n, k.N_FINFO)),
+        cfin=np.full(cini.shape, np.nan), ofin=np.full(oini.shape, np.nan),
     )
+
+
+def _pair_key(pack: dict[str, Any]) -> tuple[int, int, bool]:
+    cfun, ofun, state_inputs = pack["pair"]
+    return id(cfun), id(ofun), state_inputs
+
+
+def driver_of(batch: dict[str, Any]) -> Any:
+    """The generated driver module of a batch's controller and observer kernels."""
+    from shiptrack.sim.compiled.generated import driver
+
+    return driver(*batch["pair"])
 
 
 def run_packed(batch: dict[str, Any], parallel: bool = True, rows: slice | None = None) -> None:
@@ -660,20 +637,21 @@ def run_packed(batch: dict[str, Any], parallel: bool = True, rows: slice | None 
     """
     global _MARKED
     ensure_fresh("sampled")  # once per process: no stale cache of the inlined equations
-    k = _kernels()
+    drv = driver_of(batch)
     A, B, C, E5, E3, _, _ = tableau(batch["method"])
     sel = slice(None) if rows is None else rows
     names = ("par", "wave", "wind", "cur", "rfb", "rfv", "sens")
-    args = (*(batch[n][sel] for n in names), A, B, C, E5, E3, batch["out"][sel],
-            batch["info"][sel], batch["finfo"][sel])
+    args = (*(batch[n][sel] for n in names), A, B, C, E5, E3,
+            *(batch[n][sel] for n in ("cpar", "opar", "cini", "oini", "blk", "out", "info",
+                                      "finfo", "cfin", "ofin")))
     if parallel:
         import numba
 
         with numba.parallel_chunksize(1):  # one run per thread at a time: runs differ in cost
-            k.run_batch(*args)
+            drv.run_batch(*args)
     else:
         for r in range(args[0].shape[0]):
-            k.run_one(r, *args)
+            drv.run_one(r, *args)
     if not _MARKED and is_compiled():
         # The kernels are in numba's cache now (compiled or loaded): auto may use them.
         mark_compiled("sampled")
@@ -721,15 +699,14 @@ def unpack_result(batch: dict[str, Any], r: int, pack: dict[str, Any],
     n = int(info[k.I_NTICKS])
     o = batch["out"][r, :n]
     ctrl, opts = pack["controller"], pack["options"]
+    cform, oform = pack["cform"], pack["oform"]
     about = describe(ctrl)
     stats = {key: v for key, v in about.items() if key != "type"}
-    atan = int(pack["par"][k.P_CTYPE]) == k.CT_ATAN
-    counters = dict(n_clipped=int(info[k.I_NCLIPPED]))  # 0 for a full-state law
-    if atan:
-        counters.update(n_position_missing=int(info[k.I_NPOSMISS]),
-                        n_heading_missing=int(info[k.I_NHDGMISS]))
-    if pack.get("observer") is not None:
-        counters["observer.n_predicted"] = int(info[k.I_NPRED])
+    cfin, ofin = batch["cfin"][r], batch["ofin"][r]
+    counters = {"n_clipped": 0}  # a law without a filter clips nothing
+    counters.update({name: int(cfin[i]) for name, i in cform.counters.items()})
+    if oform is not None:
+        counters.update({f"observer.{name}": int(ofin[i]) for name, i in oform.counters.items()})
     stats.update(
         n_ticks=n, **counters,
         time_saturated=fin[k.F_TSAT:k.F_TSAT + 3].copy(),
@@ -743,14 +720,13 @@ def unpack_result(batch: dict[str, Any], r: int, pack: dict[str, Any],
     def cols(a: int, b: int) -> Array:
         return np.ascontiguousarray(o[:, a:b])
 
+    signals: dict[str, Array] = {}
+    col = k.O_SIG
+    for name, (_, width) in cform.signals.items():
+        signals[name] = cols(col, col + width) if width > 1 else o[:, col].copy()
+        col += width
+    nan3 = np.full((n, 3), np.nan)
     observer = pack.get("observer")
-    if atan:
-        signals = {"eta_used": cols(k.O_USED, k.O_USED + 3),
-                   "theta": cols(k.O_THETA, k.O_THETA + 3)}
-    else:
-        signals = {}
-        if int(pack["par"][k.P_CTYPE]) == k.CT_PID:
-            signals["z"] = cols(k.O_Z, k.O_Z + 3)
     if observer is not None:
         # the observer reports its estimate (observer.*) and the loop records the
         # estimate the controller got (estimate.*): the same values
@@ -763,8 +739,9 @@ def unpack_result(batch: dict[str, Any], r: int, pack: dict[str, Any],
         t=o[:, k.O_T].copy(), eta=cols(k.O_ETA, k.O_ETA + 3), nu=cols(k.O_NU, k.O_NU + 3),
         eta_d=cols(k.O_ETAD, k.O_ETAD + 3), e=cols(k.O_E, k.O_E + 3),
         position_measured=cols(k.O_POS, k.O_POS + 2), heading_measured=o[:, k.O_HDG].copy(),
-        yaw_rate_measured=o[:, k.O_GYRO].copy(), eta_used=cols(k.O_USED, k.O_USED + 3),
-        theta=cols(k.O_THETA, k.O_THETA + 3), tau_command=cols(k.O_CMD, k.O_CMD + 3),
+        yaw_rate_measured=o[:, k.O_GYRO].copy(),
+        eta_used=signals.get("eta_used", nan3).copy(), theta=signals.get("theta", nan3).copy(),
+        tau_command=cols(k.O_CMD, k.O_CMD + 3),
         tau_applied=cols(k.O_APPLIED, k.O_APPLIED + 3), tau_env=cols(k.O_ENV, k.O_ENV + 3),
         current=cols(k.O_CUR, k.O_CUR + 2), saturated=o[:, k.O_SAT:k.O_SAT + 3] != 0.0,
         status=_STATUS[int(info[k.I_STATUS])],
@@ -829,12 +806,12 @@ def simulate_sampled_compiled(
 def simulate_sampled_many(
     runs: Sequence[dict[str, Any]], parallel: bool = True
 ) -> list[SampledResult]:
-    """Several compiled runs in one parallel batch.
+    """Several compiled runs in parallel batches, one per controller and observer kernel pair.
 
     ``runs`` holds keyword dicts for :func:`pack_run` (``controller``,
     ``plant``, ``eta0``, ``nu0`` and optionally ``sensors``, ``actuators``,
     ``environment``, ``options``, ``reference``, ``observer``).  Each result is bit-identical to
-    :func:`simulate_sampled_compiled` of the same run.
+    :func:`simulate_sampled_compiled` of the same run; they come back in the order of ``runs``.
     """
     start = time.perf_counter()
     packs = []
@@ -842,7 +819,14 @@ def simulate_sampled_many(
         kw = dict(run)
         args = (kw.pop("controller"), kw.pop("plant"), kw.pop("eta0"), kw.pop("nu0"))
         packs.append(pack_run(*args, **kw))
-    batch = stack_runs(packs)
-    run_packed(batch, parallel=parallel)
+    groups: dict[tuple, list[int]] = {}
+    for i, pk in enumerate(packs):
+        groups.setdefault((_pair_key(pk), pk["method"]), []).append(i)
+    done: list[tuple[dict[str, Any], int]] = [None] * len(packs)  # type: ignore[list-item]
+    for rows in groups.values():
+        batch = stack_runs([packs[i] for i in rows])
+        run_packed(batch, parallel=parallel)
+        for j, i in enumerate(rows):
+            done[i] = (batch, j)
     wall = time.perf_counter() - start
-    return [unpack_result(batch, i, pk, wall_time=wall) for i, pk in enumerate(packs)]
+    return [unpack_result(b, j, packs[i], wall_time=wall) for i, (b, j) in enumerate(done)]
