@@ -76,15 +76,22 @@ def _env(src: str | None, cache: str) -> dict[str, str]:
     return env
 
 
+def _run(cmd: list[str], env: dict[str, str]) -> subprocess.CompletedProcess:
+    out = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    if out.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd[:6])}... exited {out.returncode}:\n"
+                           f"{out.stdout[-2000:]}\n{out.stderr[-4000:]}")
+    return out
+
+
 def _timed(cmd: list[str], env: dict[str, str]) -> float:
     start = time.perf_counter()
-    subprocess.run(cmd, env=env, check=True, capture_output=True, text=True)
+    _run(cmd, env)
     return time.perf_counter() - start
 
 
 def _json(cmd: list[str], env: dict[str, str]) -> dict:
-    out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return json.loads(_run(cmd, env).stdout.strip().splitlines()[-1])
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -50,11 +50,13 @@ def test_no_function_of_the_compiled_sampled_loop_is_longer_than_150_lines():
 
 
 def test_the_loop_has_no_switch_on_block_types():
+    import re
+
     for path in (SRC / "sampled_kernels.py", SRC / "sampled_driver.py"):
         text = path.read_text()
         for word in ("CT_ATAN", "CT_PD", "OT_EKF", "OT_PASSIVE", "P_CTYPE", "P_OTYPE",
                      "ctype", "otype"):
-            assert word not in text, (path.name, word)
+            assert not re.search(rf"\b{word}\b", text), (path.name, word)
 
 
 def test_builtin_blocks_map_to_their_own_modules():

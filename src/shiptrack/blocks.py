@@ -63,9 +63,10 @@ The readable state of a block with a compiled form is a 1-D float array of
 nothing else.  :func:`check_controller` checks that the two forms agree on
 random inputs (relative 1e-9).  The compiled sampled loop and its batches run a
 block's compiled form, a plugin's exactly as a built-in's
-(``shiptrack.sim.compiled.generated``: one small driver per controller and observer
-pair, compiled once and cached, keyed on the sources of the blocks' modules, so a
-changed plugin is compiled again and never runs stale); a block without one runs on
+(``shiptrack.sim.compiled.generated``: one small tick function per controller and
+observer pair, compiled once and cached, keyed on the sources of the blocks' modules,
+so a changed plugin is compiled again and never runs stale; the loop itself is
+compiled once for every pair); a block without one runs on
 the readable loop, and the engine line says so.  ``compiled()`` is called only when
 a compiled form is needed, so a plugin's numba module is imported then and not
 before.

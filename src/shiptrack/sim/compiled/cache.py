@@ -79,10 +79,9 @@ GROUPS: tuple[str, ...] = tuple(KERNEL_MODULES)
 ENTRY_POINTS: dict[str, tuple[tuple[str, str], ...]] = {
     "continuous": (("shiptrack.sim.compiled.kernels", "integrate"),
                    ("shiptrack.sim.compiled.derived", "derived_table")),
-    # the loop's own kernels, which every controller and observer pair's driver calls
-    "sampled": tuple(("shiptrack.sim.compiled.sampled_kernels", name) for name in
-                     ("read_sensors", "controller_input", "begin_hold", "cut_points",
-                      "integrate_hold", "end_hold", "loop_buffers", "finish_run")),
+    # the loop, compiled once for every controller and observer pair (run_batch calls
+    # run_one, so a batch compiles it too)
+    "sampled": (("shiptrack.sim.compiled.sampled_kernels", "run_one"),),
 }
 
 #: Groups :func:`ensure_fresh` has already checked in this process.

@@ -1,13 +1,16 @@
-"""The compiled sampled loop's driver for one controller and observer pair, generated.
+"""The compiled sampled loop's tick for one controller and observer pair, generated.
 
 numba cannot cache a function that closes over another compiled function, and a
-function passed as an argument specialises its caller (each pair would compile the
-whole loop again).  So for each pair of compiled forms (``shiptrack.blocks.CompiledForm``,
-built-in or a plugin's) :func:`driver` writes a small module from the template
-:mod:`shiptrack.sim.compiled.sampled_driver`: its header imports the two kernels by
-their module and name, and numba compiles its ``run_one`` and ``run_batch`` on first
-use and caches them on disk (``cache=True``).  The rest of the loop is compiled once,
-in :mod:`shiptrack.sim.compiled.sampled_kernels`, whatever the blocks.
+numba function passed as an argument specialises its caller (each pair would compile
+the whole loop again).  So for each pair of compiled forms
+(``shiptrack.blocks.CompiledForm``, built-in or a plugin's) :func:`driver` writes a
+small module from the template :mod:`shiptrack.sim.compiled.sampled_driver`: its
+header imports the two kernels by their module and name, and numba compiles its
+``tick``, a C callback (``numba.cfunc``) of one fixed signature, on first use and
+caches it on disk (``cache=True``).  The loop
+(:func:`shiptrack.sim.compiled.sampled_kernels.run_one`, ``run_batch``) takes the tick
+as a first-class function of that signature, so it is compiled once, whatever the
+blocks, and a new pair compiles only its tick.
 
 The module is named by a hash of its own source and of the sources of every module it
 is built from (:func:`source_closure`: the kernels' modules, the loop's, the shared
@@ -71,9 +74,10 @@ def kernel_name(function: Any) -> tuple[str, str]:
     return module, name
 
 
-def _imports(tree: ast.AST, package: str | None) -> list[str]:
+def _imports(tree: ast.Module, package: str | None) -> list[str]:
+    """The modules a module imports at its top level (all a numba function can see)."""
     names: list[str] = []
-    for node in ast.walk(tree):
+    for node in tree.body:
         if isinstance(node, ast.Import):
             names.extend(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom):
@@ -88,26 +92,41 @@ def _imports(tree: ast.AST, package: str | None) -> list[str]:
     return names
 
 
+#: Sources read in this process: ``{(file, mtime_ns, size): (source, imports)}``.
+_SOURCES: dict[tuple[str, int, int], tuple[str, list[str]]] = {}
+
+
+def _follows(name: str, root: str) -> bool:
+    """Whether the closure of a module of the package ``root`` follows an import of ``name``:
+    the package's own modules, and shiptrack's compiled code."""
+    return name.split(".")[0] == root or name.startswith("shiptrack.sim.compiled.")
+
+
 def source_closure(module: str, _seen: dict[str, str] | None = None) -> dict[str, str]:
-    """``{module: source}`` of ``module`` and of every module it imports, recursively,
-    from its own top-level package or from shiptrack (not numpy, numba, the standard
-    library)."""
+    """``{module: source}`` of ``module`` and of every module it imports at its top level,
+    recursively, from its own top-level package or from shiptrack's compiled code
+    (:mod:`shiptrack.sim.compiled`; not numpy, numba, the standard library)."""
     seen: dict[str, str] = {} if _seen is None else _seen
     if module in seen:
         return seen
-    spec = importlib.util.find_spec(module)
+    try:
+        spec = importlib.util.find_spec(module)
+    except (ImportError, ValueError):
+        spec = None  # ``from pkg import attribute``: not a module
     if spec is None or not spec.origin or not spec.origin.endswith(".py"):
         return seen
-    source = Path(spec.origin).read_text(encoding="utf-8")
+    st = os.stat(spec.origin)
+    key = (spec.origin, st.st_mtime_ns, st.st_size)  # an edited file is read again
+    if key not in _SOURCES:
+        source = Path(spec.origin).read_text(encoding="utf-8")
+        package = module if spec.submodule_search_locations else module.rpartition(".")[0]
+        _SOURCES[key] = (source, _imports(ast.parse(source), package))
+    source, imported = _SOURCES[key]
     seen[module] = source
-    roots = {module.split(".")[0], "shiptrack"}
-    package = module if spec.submodule_search_locations else module.rpartition(".")[0]
-    for name in _imports(ast.parse(source), package):
-        if name.split(".")[0] in roots and name not in seen:
-            try:
-                source_closure(name, seen)
-            except (ImportError, ValueError):
-                continue  # ``from pkg import attribute``: not a module
+    root = module.split(".")[0]
+    for name in imported:
+        if name not in seen and _follows(name, root):
+            source_closure(name, seen)
     return seen
 
 
@@ -200,7 +219,7 @@ def _write_atomic_replace(path: Path, text: str) -> None:
 
 
 def driver(controller: Any, observer: Any, state_inputs: bool) -> ModuleType:
-    """The driver module (``run_one``, ``run_batch``) for two compiled functions.
+    """The generated module (its ``tick``) for two compiled functions.
 
     Parameters
     ----------

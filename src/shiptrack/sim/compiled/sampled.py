@@ -77,7 +77,7 @@ __all__ = [
     "pack_run",
     "stack_runs",
     "run_packed",
-    "driver_of",
+    "tick_of",
     "unpack_result",
     "simulate_sampled_compiled",
     "simulate_sampled_many",
@@ -99,11 +99,11 @@ def _cache_index_exists(dispatcher: Any) -> bool:
 
 
 def is_compiled() -> bool:
-    """True when the loop's own kernels (those of every controller and observer pair:
-    :data:`shiptrack.sim.compiled.cache.ENTRY_POINTS`) are in numba's disk cache.
+    """True when the loop (``run_one``, compiled once for every controller and observer
+    pair: :data:`shiptrack.sim.compiled.cache.ENTRY_POINTS`) is in numba's disk cache.
 
-    A pair's small driver (:mod:`shiptrack.sim.compiled.generated`) is compiled on its
-    first run, in a few seconds.
+    A pair's small tick (:mod:`shiptrack.sim.compiled.generated`) is compiled on its
+    first run, in about a second; ``run_batch`` on the first batch.
     """
     from shiptrack.sim.compiled.cache import ENTRY_POINTS
 
@@ -117,9 +117,9 @@ def warm_up(problem: Any = None, batch: bool = False) -> float:
     Runs ``problem``'s sampled blocks (a scenario the compiled loop covers) for two
     ticks, or, without one, a one-second loop with every loop block (sensors with
     latency and a gyro, thrusters, current, wind, waves, the random force) and the
-    atan law: through the single-run driver, or the batch driver with ``batch``.  So
-    the first run compiles the loop (once for every pair) and the driver of its own
-    controller and observer only; other pairs and the other driver are compiled on
+    atan law: through the single-run loop ``run_one``, or ``run_batch`` with ``batch``.
+    So the first run compiles the loop (once for every pair) and the tick of its own
+    controller and observer only; other pairs' ticks and ``run_batch`` are compiled on
     their first use (each on its own, and cached).
     """
     import dataclasses
@@ -367,7 +367,7 @@ def pack_blocks(p: Array, controller: Any, observer: Any = None) -> dict[str, An
     copy of the thrusters (``P_CACT``) into ``p``; returns ``cform``, ``oform`` (None
     without an observer), their ``cpar``, ``opar``, ``cini``, ``oini``, ``blk``
     (``B_*``) and ``pair`` (the two functions and whether the controller takes the
-    state: what selects the driver, :mod:`shiptrack.sim.compiled.generated`).
+    state: what selects the tick, :mod:`shiptrack.sim.compiled.generated`).
     """
     from shiptrack.blocks import inputs_of
 
@@ -396,6 +396,7 @@ def pack_blocks(p: Array, controller: Any, observer: Any = None) -> dict[str, An
         raise TypeError(f"{type(controller).__name__}: a compiled form records at most "
                         f"{k.N_SIG} signals, each inside its state; got {dict(cform.signals)}")
     blk[k.B_NSIG] = len(sig)
+    blk[k.B_HASOBS] = 0 if oform is None else 1
     blk[k.B_SIG:k.B_SIG + len(sig)] = sig
     pair = (cform.function, None if oform is None else oform.function,
             inputs_of(controller) == "state")
@@ -572,7 +573,7 @@ def stack_runs(packs: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Stack packed runs into zero-padded batch arrays (one row per run) and outputs.
 
     All runs must use the same integration method and the same controller and
-    observer kernels (one driver).  The outputs ``out`` (NaN-filled), ``info``,
+    observer kernels (one tick).  The outputs ``out`` (NaN-filled), ``info``,
     ``finfo`` and the blocks' final states ``cfin``, ``ofin`` are preallocated here.
     """
     k = _kernels()
@@ -620,11 +621,11 @@ def _pair_key(pack: dict[str, Any]) -> tuple[int, int, bool]:
     return id(cfun), id(ofun), state_inputs
 
 
-def driver_of(batch: dict[str, Any]) -> Any:
-    """The generated driver module of a batch's controller and observer kernels."""
+def tick_of(batch: dict[str, Any]) -> Any:
+    """The generated tick (a numba ``cfunc``) of a batch's controller and observer kernels."""
     from shiptrack.sim.compiled.generated import driver
 
-    return driver(*batch["pair"])
+    return driver(*batch["pair"]).tick
 
 
 def run_packed(batch: dict[str, Any], parallel: bool = True, rows: slice | None = None) -> None:
@@ -637,7 +638,8 @@ def run_packed(batch: dict[str, Any], parallel: bool = True, rows: slice | None 
     """
     global _MARKED
     ensure_fresh("sampled")  # once per process: no stale cache of the inlined equations
-    drv = driver_of(batch)
+    k = _kernels()
+    tick = tick_of(batch)
     A, B, C, E5, E3, _, _ = tableau(batch["method"])
     sel = slice(None) if rows is None else rows
     names = ("par", "wave", "wind", "cur", "rfb", "rfv", "sens")
@@ -648,10 +650,10 @@ def run_packed(batch: dict[str, Any], parallel: bool = True, rows: slice | None 
         import numba
 
         with numba.parallel_chunksize(1):  # one run per thread at a time: runs differ in cost
-            drv.run_batch(*args)
+            k.run_batch(tick, *args)
     else:
         for r in range(args[0].shape[0]):
-            drv.run_one(r, *args)
+            k.run_one(tick, r, *args)
     if not _MARKED and is_compiled():
         # The kernels are in numba's cache now (compiled or loaded): auto may use them.
         mark_compiled("sampled")

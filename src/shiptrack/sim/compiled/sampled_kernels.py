@@ -109,9 +109,10 @@ each exactly as ``run_one`` would, so results are bit-identical to single runs.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
-from numba import njit
+from numba import njit, prange, types
 
 from shiptrack.sim.compiled.equations import (
     body_to_earth,
@@ -188,9 +189,33 @@ B_NCS = 2
 B_NOS = 3
 B_CSTATUS = 4
 B_NSIG = 5
-B_SIG = 6
+B_HASOBS = 6
+B_SIG = 7
 N_SIG = 9
 N_BLK = B_SIG + N_SIG
+
+#: The tick's inputs and outputs (``io``): the measurement ``[x, y, psi, r]`` (NaN:
+#: missing), the true state, the estimate fed to the controller, its command, the
+#: force the observer is fed, the controller's copy of the thrusters' force, scratch
+#: (their segment, the controller's input ``y``, the reference).
+IO_MEAS = 0
+IO_Y = 4
+IO_EST = 10
+IO_CMD = 16
+IO_TAUOBS = 19
+IO_EXPECTED = 22
+IO_ESEG = 25
+IO_CY = 40
+IO_REF = 55
+N_IO = 64
+
+#: The C signature of a controller and observer pair's tick (the generated
+#: ``shiptrack.sim.compiled.sampled_driver.tick``): ``end = tick(t, p, cp, ncp, op, nop,
+#: cs, cs_next, ncs, ob, ob_next, nos, io, cstatus)``; pointers to float64 arrays and
+#: their lengths.  Every pair's tick has this one type, so the loop is compiled once.
+_F = types.CPointer(types.float64)
+TICK_SIGNATURE = types.int64(types.float64, _F, _F, types.int64, _F, types.int64, _F, _F,
+                             types.int64, _F, _F, types.int64, _F, types.int64)
 
 #: Output columns of ``out`` (as SAMPLED_COLUMNS, saturation as 0/1).
 O_T = 0
@@ -207,7 +232,7 @@ O_APPLIED = 29
 O_ENV = 32
 O_CUR = 35
 O_SAT = 37
-O_EST_ETA = 40  # the estimate fed to a full-state law (NaN without an observer)
+O_EST_ETA = 40  # the estimate fed to a full-state law (eta, nu; NaN without an observer)
 O_EST_NU = 43
 N_COLS = 46
 
@@ -1337,3 +1362,110 @@ def finish_run(r: int, status: int, end: int, n_rec: int, ws: np.ndarray,
     finfo[r, F_T0] = ws[W_FT0]
     finfo[r, F_T1] = ws[W_FT1]
     finfo[r, F_T2] = ws[W_FT2]
+
+
+# -- the loop: one run, a batch (the blocks' tick is a first-class function) -------------
+
+
+@njit(cache=True)
+def run_one(
+    tick: Any, r: int, par: np.ndarray, wave: np.ndarray, wind: np.ndarray,
+    cur: np.ndarray, rfb: np.ndarray, rfv: np.ndarray, sens: np.ndarray,
+    tab_A: np.ndarray, tab_B: np.ndarray, tab_C: np.ndarray, tab_E5: np.ndarray,
+    tab_E3: np.ndarray, cpar: np.ndarray, opar: np.ndarray, cini: np.ndarray,
+    oini: np.ndarray, blk: np.ndarray, out: np.ndarray, info: np.ndarray,
+    finfo: np.ndarray, cfin: np.ndarray, ofin: np.ndarray,
+) -> None:
+    """Run the sampled-data loop of row ``r`` (the loop of ``simulate_sampled``).
+
+    Per tick ``t_n = n h``: read the newest sensor samples (:func:`read_sensors`),
+    call the blocks' ``tick`` (the generated C callback of the controller and observer
+    pair, :data:`TICK_SIGNATURE`: observer, controller, expected force), record the
+    row and the controller's signals (:func:`begin_hold`), then integrate the plant to
+    ``t_n+1`` piece by piece between the cut points (:func:`cut_points`,
+    :func:`integrate_hold`, :func:`end_hold`).  Ends with the readable loop's
+    statuses: a block's end code, the speed or position bound, a solver failure.
+    Writes ``out[r]``, ``info[r]``, ``finfo[r]`` and the blocks' final states
+    ``cfin[r]``, ``ofin[r]``.
+    """
+    p = par[r]
+    fb = rfb[r]
+    fv = rfv[r]
+    sn = sens[r]
+    b = blk[r]
+    cp = cpar[r, :b[B_NCP]].copy()
+    op = opar[r, :b[B_NOP]].copy()
+    cs = cini[r, :b[B_NCS]].copy()
+    cs_next = np.empty(b[B_NCS])
+    ob = oini[r, :b[B_NOS]].copy()
+    ob_next = np.empty(b[B_NOS])
+    has_obs = b[B_HASOBS] != 0
+    h = p[P_H]
+    n_ticks = int(p[P_NTICKS])
+    y, f, K, y_new, ytmp, work, ws, scratch, rec, nxt, last, cuts = loop_buffers(
+        p, tab_B.size)
+    io = np.zeros(N_IO)
+    io[IO_EST:IO_EST + 6] = math.nan
+    command = io[IO_CMD:IO_CMD + 3]
+    meas = io[IO_MEAS:IO_MEAS + 4]
+    applied = np.zeros(3)
+    seg = np.zeros((5, 3))
+    rf = np.zeros(3)
+    ref = np.empty(9)
+    time_sat = np.zeros(3)
+    time_rate = np.zeros(3)
+    end = END_T_FINAL
+    n_rec = 0
+    _record_samples(p, sn, rec, nxt, 0.0, y, 1e-9)  # the true state at samples due at t = 0
+    for n in range(n_ticks):
+        t = n * h
+        read_sensors(p, sn, rec, last, y, t, meas)
+        for i in range(6):
+            io[IO_Y + i] = y[i]
+        end = tick(t, p.ctypes, cp.ctypes, cp.size, op.ctypes, op.size, cs.ctypes,
+                   cs_next.ctypes, cs.size, ob.ctypes, ob_next.ctypes, ob.size, io.ctypes,
+                   b[B_CSTATUS])
+        row = out[r, n]
+        ri = begin_hold(row, t, y, meas, command, p, wave[r], wind[r], cur[r], fb, fv,
+                        scratch, applied, seg, rf, ref)
+        for j in range(b[B_NSIG]):
+            row[O_SIG + j] = cs[b[B_SIG + j]]
+        if has_obs:
+            for i in range(6):
+                row[O_EST_ETA + i] = io[IO_EST + i]
+        n_rec = n + 1
+        if end != END_T_FINAL:
+            ws[W_FT0] = t
+            break
+        if n == n_ticks - 1:
+            break
+        t1 = (n + 1) * h
+        m = cut_points(t, t1, p, seg, fb, sn, nxt, cuts, time_sat, time_rate)
+        end = integrate_hold(t, t1, m, ri, y, f, K, y_new, ytmp, work, ws, seg, command, rf,
+                             p, wave[r], wind[r], cur[r], fb, fv, sn, rec, nxt, cuts, tab_A,
+                             tab_B, tab_C, tab_E5, tab_E3, scratch)
+        if end == END_T_FINAL:
+            end = end_hold(t1, y, seg, applied, p, sn, rec, nxt, ref, ws)
+        if end != END_T_FINAL:
+            break
+    finish_run(r, status_of(end), end, n_rec, ws, time_sat, time_rate, info, finfo)
+    for i in range(cs.size):
+        cfin[r, i] = cs[i]
+    for i in range(ob.size):
+        ofin[r, i] = ob[i]
+
+
+@njit(cache=True, parallel=True)
+def run_batch(
+    tick: Any, par: np.ndarray, wave: np.ndarray, wind: np.ndarray, cur: np.ndarray,
+    rfb: np.ndarray, rfv: np.ndarray, sens: np.ndarray, tab_A: np.ndarray,
+    tab_B: np.ndarray, tab_C: np.ndarray, tab_E5: np.ndarray, tab_E3: np.ndarray,
+    cpar: np.ndarray, opar: np.ndarray, cini: np.ndarray, oini: np.ndarray,
+    blk: np.ndarray, out: np.ndarray, info: np.ndarray, finfo: np.ndarray,
+    cfin: np.ndarray, ofin: np.ndarray,
+) -> None:
+    """Every row in parallel (``numba.prange``), each exactly as :func:`run_one`, so the
+    results are bit-identical to single runs and independent of the number of threads."""
+    for r in prange(par.shape[0]):
+        run_one(tick, r, par, wave, wind, cur, rfb, rfv, sens, tab_A, tab_B, tab_C, tab_E5,
+                tab_E3, cpar, opar, cini, oini, blk, out, info, finfo, cfin, ofin)
