@@ -1027,7 +1027,7 @@ def status_of(end: int) -> int:
     return STATUS_DIVERGED
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def read_sensors(p: np.ndarray, sn: np.ndarray, rec: np.ndarray, last: np.ndarray,
                  y: np.ndarray, t: float, meas: np.ndarray) -> None:
     """The newest sensor samples available at tick ``t`` into ``meas = [x, y, psi, r]``.
@@ -1101,7 +1101,7 @@ def expected_force(p: np.ndarray, h: float, command: np.ndarray, expected: np.nd
             tau_obs[i] = command[i]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def begin_hold(
     row: np.ndarray, t: float, y: np.ndarray, meas: np.ndarray, command: np.ndarray,
     p: np.ndarray, wv: np.ndarray, wd: np.ndarray, cu: np.ndarray, fb: np.ndarray,
@@ -1156,7 +1156,7 @@ def begin_hold(
     return ri
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def cut_points(t: float, t1: float, p: np.ndarray, seg: np.ndarray, fb: np.ndarray,
                sn: np.ndarray, nxt: np.ndarray, cuts: np.ndarray, time_sat: np.ndarray,
                time_rate: np.ndarray) -> int:
@@ -1190,7 +1190,7 @@ def cut_points(t: float, t1: float, p: np.ndarray, seg: np.ndarray, fb: np.ndarr
     return m
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def integrate_hold(
     t: float, t1: float, m: int, ri: int, y: np.ndarray, f: np.ndarray, K: np.ndarray,
     y_new: np.ndarray, ytmp: np.ndarray, work: np.ndarray, ws: np.ndarray,
@@ -1302,7 +1302,7 @@ def integrate_hold(
     return end
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def end_hold(t1: float, y: np.ndarray, seg: np.ndarray, applied: np.ndarray, p: np.ndarray,
              sn: np.ndarray, rec: np.ndarray, nxt: np.ndarray, ref: np.ndarray,
              ws: np.ndarray) -> int:
@@ -1321,7 +1321,7 @@ def end_hold(t1: float, y: np.ndarray, seg: np.ndarray, applied: np.ndarray, p: 
     return END_T_FINAL
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def loop_buffers(p: np.ndarray, n_stages: int) -> tuple:
     """The work arrays of one run: ``(y, f, K, y_new, ytmp, work, ws, scratch, rec, nxt,
     last, cuts)`` (the state from ``P_Y0``; no step size yet: ``ws[W_HABS] = -1``)."""
@@ -1345,7 +1345,7 @@ def loop_buffers(p: np.ndarray, n_stages: int) -> tuple:
     return y, f, K, y_new, ytmp, work, ws, scratch, rec, nxt, last, cuts
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def finish_run(r: int, status: int, end: int, n_rec: int, ws: np.ndarray,
                time_sat: np.ndarray, time_rate: np.ndarray, info: np.ndarray,
                finfo: np.ndarray) -> None:
