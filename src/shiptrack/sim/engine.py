@@ -55,7 +55,7 @@ def simulate(scenario: Any, *, progress: Callable[[float, float], None] | None =
 
     With ``engine = "auto"`` (the default) or ``"fast"``, a scenario the compiled
     engine covers runs on it; the first such call after install compiles it in
-    the foreground (15-30 s for the continuous loop, 45-80 s for the sampled-data
+    the foreground (15-30 s for the continuous loop, 25-45 s for the sampled-data
     loop, once; one line on the ``shiptrack`` logger, or stderr, says so) and
     numba caches it for later processes.
 

@@ -1,7 +1,7 @@
 """Compile the fast path's kernels into numba's on-disk cache.
 
 ``python -m shiptrack.sim.compiled.compile`` (or ``shiptrack compile``) does it in the
-foreground, once per install: 15-30 s for the continuous loop and 45-80 s for the
+foreground, once per install: 15-30 s for the continuous loop and 25-45 s for the
 sampled-data loop on a 2-core machine.  Any run that needs an engine not cached yet
 compiles it in the foreground as well
 (:func:`shiptrack.sim.compiled.policy.ensure_compiled`); this fills the cache ahead,

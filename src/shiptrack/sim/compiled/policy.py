@@ -51,7 +51,10 @@ _WARM_UP = {
 #: on an empty ``NUMBA_CACHE_DIR`` on a 2-core VM (numba 0.68, Python 3.11, other jobs
 #: running): ``time shiptrack run paper-fig1`` 14.0 s cold (13.7 s of CPU) against 1.5 s
 #: warm; ``python -m shiptrack.sim.compiled.compile`` 78 s for the sampled-data loop
-#: (44 s of CPU: one core compiles).
+#: (44 s of CPU: one core compiles) before issue 19; since then (the loop compiled once
+#: for every controller and observer, scripts/bench_compiled_blocks.py) a cold
+#: ``shiptrack run realistic-monohull`` takes 26 s of CPU (57 s wall with the 2 cores
+#: loaded 3.5x by other jobs; 39 s at load 1.6 before the tick pieces were inlined).
 COMPILE_SECONDS = {"continuous": "15-30 s", "sampled": "25-45 s"}
 _NAMES = {"continuous": "continuous loop (Radau IIA)", "sampled": "sampled-data loop"}
 #: Groups :func:`ensure_compiled` made ready in this process.
