@@ -204,3 +204,35 @@ def test_example_plugin_runs_compiled_in_a_batch_bit_identical_to_single_runs():
     assert not np.array_equal(many[0].eta, many[2].eta)
     assert simulate(load_scenario("realistic-monohull", {
         "controller.type": "my-pd", "simulation.t_final": 1.0})).stats["engine"] == "compiled"
+
+
+def test_a_compiled_form_that_breaks_its_own_sizes_is_refused_naming_them():
+    import dataclasses
+
+    from shiptrack.blocks import CompiledForm
+    from shiptrack.sim.compiled import sampled_kernels as K
+    from shiptrack.sim.compiled.sampled import pack_blocks
+
+    sc = load_scenario("realistic-monohull", {"controller.type": "my-pd"})
+    law = sc.sampled.controller
+    good = law.compiled()
+
+    class Bad(type(law)):
+        form = None
+
+        def compiled(self):
+            return self.form
+
+    bad = Bad(**{f.name: getattr(law, f.name) for f in dataclasses.fields(law)})
+    p = np.zeros(K.N_PAR)
+    Bad.form = dataclasses.replace(good, state_size=2)
+    with pytest.raises(TypeError, match=r"state_size = 2 floats, got shape \(0,\)"):
+        pack_blocks(p, bad)
+    Bad.form = CompiledForm(good.function, good.params, 0, signals={"x": (0, 1)})
+    with pytest.raises(TypeError, match="each inside its state"):
+        pack_blocks(p, bad)
+    Bad.form = dataclasses.replace(good, function=lambda *a: None)
+    with pytest.raises(TypeError, match="numba njit function"):
+        from shiptrack.sim.compiled.generated import driver
+
+        driver(pack_blocks(p, bad)["pair"][0], None, True)
