@@ -1,0 +1,107 @@
+"""Template of the compiled sampled loop's tick: one copy per controller and observer.
+
+:mod:`shiptrack.sim.compiled.generated` writes a module from this file for each pair
+of a controller's and an observer's compiled forms (``shiptrack.blocks.CompiledForm``),
+replacing the header between the two ``generated header`` lines with imports of the
+two kernels (``CONTROLLER``, ``OBSERVER``, by their modules and names) and two
+constants (``STATE_INPUTS``: the controller takes ``[eta, nu]``, else measurements;
+``HAS_OBSERVER``).  numba compiles its :func:`tick`, a C callback
+(``numba.cfunc``, signature :data:`shiptrack.sim.compiled.sampled_kernels.TICK_SIGNATURE`)
+and caches it: only this small function depends on the blocks.  The loop itself
+(:func:`shiptrack.sim.compiled.sampled_kernels.run_one` and ``run_batch``: sensors,
+the record of a tick, thrusters, environment, plant, the embedded Runge-Kutta pair)
+takes the tick as a first-class function argument, so it is compiled once, for
+every pair.
+
+One tick at ``t``: the observer's update (with the force the controller expected
+over the period that just ended), the controller's input and step, the end code the
+controller reports, and the force it expects over the next period.
+
+The header below makes the template importable on its own (a controller that
+commands nothing, no observer); its tick is never compiled from here.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import carray, cfunc
+
+# -- generated header: begin --
+from shiptrack.sim.compiled.sampled_kernels import no_controller as CONTROLLER
+from shiptrack.sim.compiled.sampled_kernels import no_observer as OBSERVER
+
+STATE_INPUTS = False
+HAS_OBSERVER = False
+# -- generated header: end --
+
+from shiptrack.sim.compiled.sampled_kernels import (  # noqa: E402
+    END_OBSERVER_NONFINITE,
+    END_T_FINAL,
+    IO_CMD,
+    IO_CY,
+    IO_ESEG,
+    IO_EST,
+    IO_EXPECTED,
+    IO_MEAS,
+    IO_REF,
+    IO_TAUOBS,
+    IO_Y,
+    N_IO,
+    N_PAR,
+    P_H,
+    TICK_SIGNATURE,
+    controller_input,
+    expected_force,
+)
+
+__all__ = ["tick"]
+
+
+@cfunc(TICK_SIGNATURE, cache=True)
+def tick(t, p_, cp_, ncp, op_, nop, cs_, cs_next_, ncs, ob_, ob_next_, nos, io_,
+         cstatus):  # pragma: no cover (numba)
+    """One tick of the blocks at ``t``; returns the end code (``END_T_FINAL``: go on).
+
+    Arguments are pointers (with lengths) to the run's parameters ``p``, the
+    controller's and the observer's parameters and states (``*_next``: scratch for
+    the new state, copied back) and the tick's inputs and outputs ``io`` (``IO_*``:
+    the measurement and the true state in; the estimate, the command and the
+    expected force out); ``cstatus`` is the index of the controller's end code in its
+    state (-1: none).
+    """
+    p = carray(p_, (N_PAR,))
+    cp = carray(cp_, (ncp,))
+    op = carray(op_, (nop,))
+    cs = carray(cs_, (ncs,))
+    cs_next = carray(cs_next_, (ncs,))
+    ob = carray(ob_, (nos,))
+    ob_next = carray(ob_next_, (nos,))
+    io = carray(io_, (N_IO,))
+    meas = io[IO_MEAS:IO_MEAS + 4]
+    est = io[IO_EST:IO_EST + 6]
+    command = io[IO_CMD:IO_CMD + 3]
+    tau_obs = io[IO_TAUOBS:IO_TAUOBS + 3]
+    end = END_T_FINAL
+    if HAS_OBSERVER:
+        # the force expected over the period that just ended
+        OBSERVER(ob, meas, tau_obs, t, op, est, ob_next)
+        for i in range(nos):
+            ob[i] = ob_next[i]
+        for i in range(6):
+            if not math.isfinite(est[i]):
+                end = END_OBSERVER_NONFINITE
+    elif STATE_INPUTS:
+        for i in range(6):
+            est[i] = io[IO_Y + i]
+    cy = io[IO_CY:IO_CY + (15 if STATE_INPUTS else 13)]
+    controller_input(t, p, STATE_INPUTS, est, meas, io[IO_REF:IO_REF + 9], cy)
+    CONTROLLER(cs, cy, t, cp, command, cs_next)
+    for i in range(ncs):
+        cs[i] = cs_next[i]
+    if cstatus >= 0 and end == END_T_FINAL:
+        end = int(cs[cstatus])
+    if HAS_OBSERVER:
+        expected_force(p, p[P_H], command, io[IO_EXPECTED:IO_EXPECTED + 3],
+                       io[IO_ESEG:IO_ESEG + 15].reshape((5, 3)), tau_obs)
+    return end
