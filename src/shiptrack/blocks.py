@@ -16,6 +16,9 @@ role                        shipped implementation
 :class:`Observer`           :class:`shiptrack.control.observers.PassiveObserver`,
                             ``ExtendedKalmanFilter``, ``HighGainObserver``
 :class:`ActuatorSet`        :class:`shiptrack.world.actuators.Actuators`
+:class:`Allocator`          :class:`shiptrack.control.allocators.QPAllocation`,
+                            ``PseudoInverseAllocation``
+:class:`ThrusterSet`        :class:`shiptrack.world.propulsion.ThrusterDynamics`
 :class:`Surroundings`       :class:`shiptrack.world.environment.Environment`
 :class:`ReferenceTrajectory` :class:`shiptrack.world.reference.Sinusoid`, ``Line``
 :class:`PiecewiseDisturbance` :class:`shiptrack.world.disturbance.RandomHeldForce`
@@ -28,7 +31,9 @@ Signals between blocks, SI units and radians throughout:
 * observer -> controller, or the true state when a full-state controller runs
   without an observer: :class:`Estimate` (``eta`` m, m, rad; ``nu`` m/s, m/s, rad/s);
 * controller -> actuators: the body-frame command ``[tau_u, tau_v, tau_r]``
-  (N, N, N m), held for one period.
+  (N, N, N m), held for one period; with a thruster layout, controller ->
+  allocator (the same command) -> thrusters: a thrust (N) and an angle (rad)
+  per thruster, held for one period.
 
 A controller or observer may also describe itself and report on its state
 (:meth:`Controller.report`, returning a :class:`StepReport`): the loop records
@@ -278,6 +283,43 @@ class ActuatorSet(Protocol):
     def initial_state(self) -> Array: ...
 
     def segment(self, applied: ArrayLike, command: ArrayLike, dt: float) -> Any: ...
+
+
+@runtime_checkable
+class Allocator(Protocol):
+    """Thrust allocation: the controller's body-frame ``tau`` to per-thruster commands.
+
+    ``step(state, tau, t)`` takes the state and the demanded force ``tau``
+    (N, N, N m) at tick ``t`` and returns ``(command, new_state)``: ``command``
+    has ``thrust`` (N, one per thruster) and ``angle`` (rad, one per thruster;
+    fixed thrusters keep theirs), in the order of the :class:`ThrusterSet`'s
+    layout; pure, like a controller's ``step``.  Optional: ``report(state)``
+    and ``describe()``.  Shipped: :class:`shiptrack.control.allocators.QPAllocation`,
+    :class:`shiptrack.control.allocators.PseudoInverseAllocation`.
+    """
+
+    def initial_state(self) -> Any: ...
+
+    def step(self, state: Any, tau: Array, t: float) -> tuple[Any, Any]: ...
+
+
+@runtime_checkable
+class ThrusterSet(Protocol):
+    """A thruster layout's dynamics: shaft speeds and angles over one hold.
+
+    ``segment(state, command, dt)`` returns an object callable on ``s`` in
+    ``[0, dt]`` (the force on the hull ``B(alpha(s)) T(n(s))``, N, N, N m)
+    with ``end`` (the next state), ``kinks``, ``thrust(s)``, ``speed(s)``,
+    ``angle(s)``, ``power(s)`` and ``energy()``; ``force(thrust, angle)`` is
+    ``B(alpha) f``; ``at_limit(command)`` flags commands at a thrust limit.
+    Shipped: :class:`shiptrack.world.propulsion.ThrusterDynamics`.
+    """
+
+    names: Any
+
+    def initial_state(self) -> Any: ...
+
+    def segment(self, state: Any, command: Any, dt: float) -> Any: ...
 
 
 @runtime_checkable

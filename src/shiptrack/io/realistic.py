@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from shiptrack.control import tuning
+from shiptrack.control.allocators import PseudoInverseAllocation, QPAllocation
 from shiptrack.control.baselines import (
     Backstepping,
     PDFeedForward,
@@ -46,11 +47,14 @@ from shiptrack.world.environment import (
     Waves,
     Wind,
 )
+from shiptrack.world.propulsion import ThrusterDynamics
 from shiptrack.world.reference import Reference
 from shiptrack.world.sensors import Compass, Gnss, SensorSuite
+from shiptrack.world.thrusters import LayoutError, ThrusterLayout, force_budget
 from shiptrack.world.vessel_library import VesselRecord
 
-__all__ = ["SampledSetup", "sampled_setup", "bandwidth", "full_state_law", "observer_block",
+__all__ = ["SampledSetup", "sampled_setup", "layout_actuators", "check_layout_keys",
+           "ACTUATOR_KEYS", "bandwidth", "full_state_law", "observer_block",
            "passive_observer", "controller_choice", "nmpc_controller",
            "EKF_POSITION_STD_FLOOR", "EKF_HEADING_STD_FLOOR", "PASSIVE_BIAS_TIME"]
 
@@ -78,6 +82,10 @@ class SampledSetup:
     observer: Any = None
     #: Provenance of the plugin blocks it runs (:func:`shiptrack.io.plugin_blocks.plugins_used`).
     plugins: tuple[dict[str, str], ...] = ()
+    #: With a ``[[thrusters]]`` layout: the allocation block (``allocation.type``) and the
+    #: thrusters' dynamics, which replace ``actuators`` (then None).
+    allocator: Any = None
+    thrusters: ThrusterDynamics | None = None
 
 
 def _sensor(cls, cfg: dict[str, Any], name: str):
@@ -145,6 +153,78 @@ def _actuators(cfg: dict[str, Any]) -> Actuators | None:
     return Actuators(limit=limit, rate_limit=rate, time_constant=lag)
 
 
+#: The keys of a scenario's [actuators] table, which a thruster layout replaces.
+ACTUATOR_KEYS = ("actuators.limit", "actuators.rate_limit", "actuators.time_constant")
+
+
+def layout_actuators(layout: ThrusterLayout) -> dict[str, list[float]]:
+    """The per-axis ``actuators.*`` values a layout stands for (what the tuning rules see).
+
+    ``limit``: the symmetric force budget ``min(-tau_min, tau_max)`` per axis
+    (:func:`~shiptrack.world.thrusters.force_budget`); ``rate_limit``: none;
+    ``time_constant``: the slowest shaft's time constant, on every axis.
+    """
+    lo, hi = force_budget(layout)
+    lag = max(t.shaft.time_constant for t in layout.thrusters)
+    return {"actuators.limit": np.minimum(-lo, hi).tolist(),
+            "actuators.rate_limit": [float("inf")] * 3,
+            "actuators.time_constant": [float(lag)] * 3}
+
+
+def check_layout_keys(cfg: dict[str, Any], given: set[str], record: VesselRecord) -> None:
+    """Refuse, naming the key, what a vessel's layout (or its absence) rules out; record
+    the layout's per-axis budget in ``actuators.*`` (:func:`layout_actuators`).
+
+    With a layout: an ``actuators.*`` key other than the value the layout gives
+    (the recorded value of a summary passes), and ``simulation.engine = "fast"``
+    (the compiled loop has no allocation yet).  Without one: any ``allocation.*``
+    key.
+    """
+    if record.layout is None:
+        for key in sorted(given):
+            if key.startswith("allocation."):
+                raise ScenarioError(key, f"vessel {record.name!r} has no [[thrusters]] layout; "
+                                    "allocation runs only for a vessel file with one "
+                                    "(docs/thrusters.md), e.g. vessel.preset = "
+                                    '"supply-vessel-dp"')
+        return
+    if cfg["simulation.loop"] != "sampled":
+        return
+    derived = layout_actuators(record.layout)
+    for key in ACTUATOR_KEYS:
+        if key in given and not np.array_equal(np.asarray(cfg[key], float),
+                                               np.asarray(derived[key], float)):
+            raise ScenarioError(key, f"vessel {record.name!r} has a [[thrusters]] layout, whose "
+                                "force budget replaces [actuators]; give one or the other (a "
+                                "vessel file with [thrust] limits, or remove [actuators])")
+    if cfg["simulation.engine"] == "fast":
+        raise ScenarioError("simulation.engine", f"vessel {record.name!r} has a [[thrusters]] "
+                            "layout; thrust allocation runs on the readable sampled loop only "
+                            '(the compiled loop has none yet); use "auto" or "reference"')
+    cfg.update(derived)
+
+
+def _allocation(cfg: dict[str, Any], record: VesselRecord, period: float):
+    """``(allocator, thrusters)`` of a vessel's layout and the ``allocation.*`` keys."""
+    layout = record.layout
+    where = "vessel.file" if cfg["vessel.file"] else "vessel.preset"
+    try:
+        thrusters = ThrusterDynamics(layout)
+    except LayoutError as exc:
+        raise ScenarioError(where, str(exc)) from None
+    if cfg["allocation.type"] == "pinv":
+        return PseudoInverseAllocation(layout, period), thrusters
+    weights = (float(cfg["allocation.thrust_weight"]),) * len(layout.thrusters)
+    try:
+        allocator = QPAllocation(
+            layout, period, slack_weight=float(cfg["allocation.slack_weight"]),
+            thrust_weights=weights, change_weight=float(cfg["allocation.change_weight"]),
+            angle_weight=float(cfg["allocation.angle_weight"]))
+    except ValueError as exc:
+        raise ScenarioError("allocation", str(exc)) from None
+    return allocator, thrusters
+
+
 def sampled_setup(
     cfg: dict[str, Any], *, record: VesselRecord, nominal: Vessel, overridden: bool,
     reference: Reference, controller: AtanTracking, disturbance: Disturbance,
@@ -187,11 +267,17 @@ def sampled_setup(
             loop["method"] = method
         sensors = SensorSuite(gnss=_sensor(Gnss, cfg, "gnss"),
                               compass=_sensor(Compass, cfg, "compass"))
+        allocator = thrusters = None
+        actuators = _actuators(cfg)
+        if record.layout is not None:  # the layout replaces the per-axis thrusters
+            allocator, thrusters = _allocation(cfg, record, period)
+            actuators = None
         return SampledSetup(
             controller=ctrl, plant=_plant(cfg, record, nominal, overridden),
-            sensors=sensors, actuators=_actuators(cfg),
+            sensors=sensors, actuators=actuators,
             environment=_environment(cfg, record, disturbance), options=LoopOptions(**loop),
             observer=observer, plugins=tuple(plugin_blocks.plugins_used(cfg)),
+            allocator=allocator, thrusters=thrusters,
         )
     except ScenarioError:
         raise

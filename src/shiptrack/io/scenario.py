@@ -483,6 +483,9 @@ def scenario_from_dict(flat: Mapping[str, Any]) -> Scenario:
         )
     _check_work(cfg)
     vessel, record, overridden = _vessel(cfg, given)
+    from shiptrack.io.realistic import check_layout_keys
+
+    check_layout_keys(cfg, given, record)  # a [[thrusters]] layout replaces [actuators]
     plausibility.check_disturbance(cfg["disturbance.magnitude"], vessel.M)
     if loop == "sampled":
         _check_scaled_plant(cfg, vessel)

@@ -245,7 +245,7 @@ OBSERVER_TYPES = ("none", "passive", "ekf", "high-gain")
 TUNING_CHOICES = ("scenario", "bandwidth", "tuned")
 VESSEL_NAMES = (
     "monohull-32m", "monohull-32m-ocr", "cybership2", "pettersen-nijmeijer-model-ship",
-    "supply-vessel",
+    "supply-vessel", "supply-vessel-dp",
 )
 
 
@@ -444,6 +444,25 @@ KEYS: dict[str, Key] = {
            "Rate limit per axis (inf: none).", low=0.0, strict=True, allow_inf=True),
         _s("actuators.time_constant", "vec3s", 0.0, "s",
            "First-order thruster lag per axis (0: none).", low=0.0, high=1e3),
+        _s("allocation.type", "str", "qp", "",
+           'Thrust allocation of a vessel with a [[thrusters]] layout (docs/thrusters.md): '
+           '"qp" (constrained QP per tick, DAQP: thrust limits and rates, azimuth slew, a '
+           'slack on the demand) or "pinv" (weighted pseudo-inverse at fixed angles, '
+           "clipped). Refused for a vessel without a layout.", choices=("qp", "pinv")),
+        _s("allocation.slack_weight", "float", 1e8, "",
+           'Weight w_s of the budget-scaled slack on the demand, allocation.type = "qp" '
+           "(larger: the demand met more closely; the residual is about 1/w_s of the budget).",
+           low=0.0, strict=True, high=1e12),
+        _s("allocation.change_weight", "float", 0.0, "",
+           'Weight w_c on the change of the normalised thrusts from the last tick, '
+           'allocation.type = "qp" (0: none; a feasible demand is then met).',
+           low=0.0, high=1e6),
+        _s("allocation.angle_weight", "float", 1e-3, "",
+           'Weight w_a on the azimuth angle changes over their largest tick value, '
+           'allocation.type = "qp".', low=0.0, high=1e6),
+        _s("allocation.thrust_weight", "float", 1.0, "",
+           'Weight w_i of every normalised thrust f_i / f_max,i, allocation.type = "qp" (one '
+           "value for all thrusters).", low=0.0, strict=True, high=1e6),
         _s("current.type", "str", "none", "",
            '"none", "constant", or "gauss-markov" (first-order Gauss-Markov speed).',
            choices=("none", "constant", "gauss-markov")),

@@ -34,7 +34,8 @@ from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
-__all__ = ["simulate", "simulate_auto", "sampled_engine"]
+__all__ = ["simulate", "simulate_auto", "sampled_engine", "readable_only",
+           "unsupported_sampled"]
 
 #: What :func:`simulate` reads of its problem (see the module docstring).
 _PROBLEM_ATTRIBUTES = ("vessel", "reference", "controller", "eta0", "nu0", "disturbance",
@@ -144,6 +145,32 @@ def simulate_auto(scenario: Any) -> Any:
     return simulate_reference(scenario)
 
 
+def readable_only(scenario: Any) -> str | None:
+    """Why ``scenario.sampled`` must run on the readable loop whatever the compiled one covers.
+
+    A thruster layout (``scenario.sampled.thrusters``, with its allocator): the
+    compiled sampled loop has no thrust allocation or thruster dynamics yet.
+    None otherwise (then :func:`shiptrack.sim.compiled.coverage.unsupported` decides).
+    """
+    setup = getattr(scenario, "sampled", None)
+    if getattr(setup, "thrusters", None) is None:
+        return None
+    return ("the vessel's [[thrusters]] layout (thrust allocation, shaft and azimuth "
+            "dynamics) runs on the readable sampled loop only; the compiled loop has no "
+            "allocation yet")
+
+
+def unsupported_sampled(scenario: Any) -> str | None:
+    """Why the compiled sampled loop cannot run ``scenario``: :func:`readable_only`, then
+    :func:`shiptrack.sim.compiled.coverage.unsupported`; None when it can."""
+    why = readable_only(scenario)
+    if why is not None:
+        return why
+    from shiptrack.sim.compiled.coverage import unsupported
+
+    return unsupported(scenario)
+
+
 def sampled_engine(scenario: Any) -> tuple[str, str | None]:
     """Which engine runs ``scenario.sampled``: ``("compiled" | "readable", why)``.
 
@@ -157,9 +184,7 @@ def sampled_engine(scenario: Any) -> tuple[str, str | None]:
     engine = scenario.options.engine
     if engine == "reference":
         return "readable", None
-    from shiptrack.sim.compiled.coverage import unsupported
-
-    why = unsupported(scenario)
+    why = unsupported_sampled(scenario)
     if engine == "fast":
         if why is not None:
             raise TypeError(f"the compiled sampled loop does not cover this run: {why}")
@@ -184,6 +209,8 @@ def _simulate_sampled(scenario: Any, progress: Callable[[float, float], None] | 
     which, why = sampled_engine(scenario)
     # both loops get the observer (the compiled one covers the built-in observers)
     extra: dict[str, Any] = {"observer": getattr(setup, "observer", None)}
+    if getattr(setup, "thrusters", None) is not None:  # readable only (readable_only)
+        extra.update(allocator=setup.allocator, thrusters=setup.thrusters)
     if which == "compiled":
         from shiptrack.sim.compiled.policy import ensure_compiled
         from shiptrack.sim.compiled.sampled import simulate_sampled_compiled as run

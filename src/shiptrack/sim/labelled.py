@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from shiptrack.sim.signals import SIGNALS
+from shiptrack.sim.signals import SIGNALS, signal
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -131,7 +131,7 @@ def to_pandas(result: Any) -> pd.DataFrame:
         t = cols.pop("t")
         df = pd.DataFrame(cols, index=pd.Index(t, name="t"), copy=False)
     df.attrs.update(
-        units={"t": SIGNALS["t"].units, **{n: SIGNALS[n].units for n in cols}},
+        units={"t": SIGNALS["t"].units, **{n: signal(n).units for n in cols}},
         status=result.status.value, message=result.message, loop=loop_of(result),
         engine=engine_label(result),
     )
@@ -170,7 +170,7 @@ def dataset_spec(
     cols = dict(result.columns())
     t = cols.pop("t")
     variables = {
-        name: (values, {"units": SIGNALS[name].units, "long_name": SIGNALS[name].long_name})
+        name: (values, {"units": signal(name).units, "long_name": signal(name).long_name})
         for name, values in cols.items()
     }
     prov = dict(provenance) if provenance is not None else _provenance(engine_label(result))

@@ -32,11 +32,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from shiptrack.blocks import (
     ActuatorSet,
+    Allocator,
     Controller,
     Estimate,
     Measurement,
     Observer,
     ReferenceTrajectory,
+    ThrusterSet,
     describe,
     inputs_of,
     report_of,
@@ -52,7 +54,7 @@ from shiptrack.sim.options import (
     tick_evaluation_budget,
 )
 from shiptrack.sim.result import Status
-from shiptrack.sim.signals import SAMPLED, SIGNALS, units_of
+from shiptrack.sim.signals import SAMPLED, SIGNALS, THRUSTER_FAMILIES, units_of
 from shiptrack.world.environment import Environment
 from shiptrack.world.reference import tracking_error
 from shiptrack.world.sensors import SensorSuite
@@ -155,6 +157,15 @@ class SampledResult:
         block reported nothing.  ``eta_used`` and ``theta`` are also fields.
         With an observer, ``estimate.eta`` and ``estimate.nu`` are the estimate
         the controller got at each tick.
+    thrusters : dict of str to ndarray
+        With a thruster layout (``thrusters=`` of :func:`simulate_sampled`), per
+        tick: ``tau_allocated`` (n, 3), ``B(alpha_c) f_c`` of the allocator's
+        commands (N, N, N m); and per thruster (n, r), in the layout's order
+        (``stats["thrusters"]``): ``thrust_cmd`` (N) and ``angle_cmd`` (rad), the
+        allocator's commands; ``thrust`` (N), ``shaft_speed`` (rev/s), ``angle``
+        (rad) and ``power`` (W) at the tick.  ``tau_command`` is then the
+        demand and ``tau_applied`` the force the thrusters deliver.  Empty
+        without a layout.
     """
 
     t: Array
@@ -178,6 +189,7 @@ class SampledResult:
     wall_time: float = 0.0
     scenario: Any = None
     signals: dict[str, Array] = field(default_factory=dict)
+    thrusters: dict[str, Array] = field(default_factory=dict)
 
     @property
     def success(self) -> bool:
@@ -226,7 +238,25 @@ class SampledResult:
         cols["psi_meas"] = self.heading_measured
         if "gyro" in self.stats.get("sensors", ("gyro",)):
             cols["r_meas"] = self.yaw_rate_measured
-        return {name: cols[name] for name in SAMPLED_COLUMNS if name in cols}
+        th = self.thrusters
+        if th:
+            alloc = th["tau_allocated"]
+            for j, axis in enumerate("uvr"):
+                cols[f"tau_alloc_{axis}"] = alloc[:, j]
+                cols[f"alloc_err_{axis}"] = self.tau_command[:, j] - alloc[:, j]
+            cols["power"] = np.sum(th["power"], axis=1)
+            for family in THRUSTER_FAMILIES:
+                for k in range(th[family].shape[1]):
+                    cols[f"{family}_{k + 1}"] = th[family][:, k]
+        out: dict[str, Array] = {}
+        for name in SAMPLED_COLUMNS:
+            if name.endswith("_<k>"):
+                head = name[:-4]
+                out.update({c: v for c, v in cols.items()
+                            if c.startswith(head + "_") and c[len(head) + 1:].isdigit()})
+            elif name in cols:
+                out[name] = cols[name]
+        return out
 
     @property
     def units(self) -> dict[str, str]:
@@ -309,6 +339,8 @@ def simulate_sampled(
     reference: ReferenceTrajectory | None = None,
     observer: Observer | None = None,
     progress: Callable[[float, float], None] | None = None,
+    allocator: Allocator | None = None,
+    thrusters: ThrusterSet | None = None,
 ) -> SampledResult:
     """Simulate a sampled-data loop assembled from blocks (:mod:`shiptrack.blocks`).
 
@@ -345,6 +377,18 @@ def simulate_sampled(
     progress : callable, optional
         ``progress(t, t_final)`` (simulated seconds) about every 1 % of the ticks
         (:func:`shiptrack.progress.bar` gives one).
+    allocator, thrusters : Allocator, ThrusterSet, optional
+        A thruster layout, given together and instead of ``actuators``
+        (e.g. :class:`~shiptrack.control.allocators.QPAllocation` and
+        :class:`~shiptrack.world.propulsion.ThrusterDynamics`).  Each tick the
+        controller's command is the demand; the allocator turns it into a
+        thrust and an angle per thruster, held over the period; the thrusters'
+        shaft speeds and angles follow their closed-form dynamics inside the
+        plant's integration (split at their ramp ends), and the hull gets
+        ``B(alpha(s)) T(n(s))``.  Recorded in ``result.thrusters``; the energy
+        (J per thruster, ``stats["energy"]``) is the integral of the shaft
+        power over the run, and ``stats["time_at_limit"]`` the time each
+        thruster's command sat at its thrust limit (s).
 
     Returns
     -------
@@ -357,6 +401,11 @@ def simulate_sampled(
     from scipy.integrate import solve_ivp  # here: importing shiptrack does not import scipy
 
     start = time.perf_counter()
+    if (allocator is None) != (thrusters is None):
+        raise ValueError("allocator and thrusters: give both (a thruster layout) or neither")
+    if thrusters is not None and actuators is not None:
+        raise ValueError("actuators: a thruster layout (allocator, thrusters) replaces the "
+                         "per-axis actuators; give one or the other")
     opts = options or LoopOptions()
     plant = plant if isinstance(plant, Plant) else Plant.from_vessel(plant)
     sensors = sensors or SensorSuite()
@@ -397,6 +446,14 @@ def simulate_sampled(
     model = getattr(controller, "actuator_model", None) if observer is not None else None
     expected = np.zeros(3) if model is None else model.initial_state()
     observer_force = np.zeros(3)
+    if thrusters is not None:
+        astate = allocator.initial_state()
+        tstate = thrusters.initial_state()
+        budget_lo, budget_hi = thrusters.budget
+        n_thr = len(thrusters.names)
+        energy, time_limit = np.zeros(n_thr), np.zeros(n_thr)
+        thr_rec: dict[str, list] = {k: [] for k in ("tau_allocated", "thrust_cmd", "angle_cmd",
+                                                    "thrust", "shaft_speed", "angle", "power")}
 
     rec = {name: [] for name in ("t", "eta", "nu", "eta_d", "e", "pos", "hdg", "gyro",
                                  "cmd", "applied", "env", "cur", "sat")}
@@ -468,11 +525,18 @@ def simulate_sampled(
             if len(column) < n + 1:  # a signal the block did not report this tick
                 column.append(None)
         rec["cmd"].append(command)
-        seg = None if actuators is None else actuators.segment(applied, command, h)
+        tcmd = None
+        if thrusters is not None and command.shape == (3,):
+            tcmd, astate = allocator.step(astate, command, t)
+            seg = thrusters.segment(tstate, tcmd, h)
+            _record_thrusters(thr_rec, thrusters, tcmd, seg)
+            sat = (command > budget_hi) | (command < budget_lo)
+        else:
+            seg = None if actuators is None else actuators.segment(applied, command, h)
+            sat = (np.zeros(3, bool) if actuators is None else np.abs(command) > actuators.limit)
         rec["applied"].append(command.copy() if seg is None else seg(0.0))
         rec["env"].append(env.force(t, y[:3], y[3:]))
         rec["cur"].append(env.current_velocity(t))
-        sat = (np.zeros(3, bool) if actuators is None else np.abs(command) > actuators.limit)
         rec["sat"].append(sat)
 
         ending = next((r for r in (oreport, report) if r is not None and r.ends_run), None)
@@ -490,6 +554,11 @@ def simulate_sampled(
         t1 = (n + 1) * h
         if seg is None:
             cuts = np.zeros(0)
+        elif tcmd is not None:
+            cuts = seg.kinks + t
+            time_sat += h * sat
+            energy += seg.energy()
+            time_limit += h * thrusters.at_limit(tcmd)
         else:
             cuts = seg.kinks + t
             time_sat += h * seg.saturated
@@ -536,6 +605,8 @@ def simulate_sampled(
         history.prune(t1 - max_latency - h)
         if actuators is not None:
             applied = seg.end
+        if tcmd is not None:
+            tstate = seg.end
         err = np.abs(y[:2] - reference.evaluate(t1)[0][:2])
         if np.max(err) > opts.divergence_bound:
             status = Status.DIVERGED
@@ -557,6 +628,16 @@ def simulate_sampled(
     )
     if observer is not None:
         stats["observer"] = describe(observer)
+    thr_arrays: dict[str, Array] = {}
+    if thrusters is not None:
+        stats.update(thrusters=list(thrusters.names), energy=energy, time_at_limit=time_limit,
+                     allocation=describe(allocator),
+                     **{f"allocation.{k}": v
+                        for k, v in report_of(allocator, astate).counters.items()})
+        r = len(thrusters.names)
+        thr_arrays = {k: (np.array(v) if v else np.zeros((0, 3 if k == "tau_allocated" else r)))
+                      for k, v in thr_rec.items()}
+        thr_arrays = {k: v[:n_rec] for k, v in thr_arrays.items()}
     arr = {k: np.array(v) for k, v in rec.items()}
     sig = {k: _stack(v, n_rec) for k, v in signals.items()}
     return SampledResult(
@@ -567,8 +648,19 @@ def simulate_sampled(
         theta=sig.get("theta", np.full((n_rec, 3), np.nan)),
         tau_command=arr["cmd"], tau_applied=arr["applied"], tau_env=arr["env"],
         current=arr["cur"], saturated=arr["sat"], status=status, message=message,
-        stats=stats, wall_time=time.perf_counter() - start, signals=sig,
+        stats=stats, wall_time=time.perf_counter() - start, signals=sig, thrusters=thr_arrays,
     )
+
+
+def _record_thrusters(rec: dict[str, list], thrusters: Any, command: Any, seg: Any) -> None:
+    """One tick's thruster signals: the commands, their allocated force, the state at s = 0."""
+    rec["tau_allocated"].append(np.asarray(thrusters.force(command.thrust, command.angle)))
+    rec["thrust_cmd"].append(np.asarray(command.thrust, dtype=float).copy())
+    rec["angle_cmd"].append(np.asarray(command.angle, dtype=float).copy())
+    rec["thrust"].append(seg.thrust(0.0))
+    rec["shaft_speed"].append(seg.speed(0.0))
+    rec["angle"].append(seg.angle(0.0))
+    rec["power"].append(seg.power(0.0))
 
 
 def _stack(values: list, n: int) -> Array:

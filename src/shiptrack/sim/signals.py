@@ -15,7 +15,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["Signal", "SIGNALS", "CONTINUOUS", "SAMPLED", "units_of", "markdown_table"]
+__all__ = ["Signal", "SIGNALS", "CONTINUOUS", "SAMPLED", "units_of", "markdown_table",
+           "signal", "THRUSTER_FAMILIES"]
 
 CONTINUOUS, SAMPLED = "continuous", "sampled"
 _BOTH = frozenset({CONTINUOUS, SAMPLED})
@@ -92,12 +93,54 @@ SIGNALS: dict[str, Signal] = {
     "tau_cmd_r": Signal("N m", "commanded moment, body frame, yaw (sampled loop only)", _S),
     "current_x": Signal("m/s", "earth-frame current, north (sampled loop only)", _S),
     "current_y": Signal("m/s", "earth-frame current, east (sampled loop only)", _S),
+    # a vessel with a [[thrusters]] layout (docs/thrusters.md): tau_cmd is the demand,
+    # tau the force the thrusters deliver
+    "tau_alloc_u": Signal("N", "allocated force B(alpha_c) f_c of the allocator's commands, "
+                          "surge (sampled loop only, with a thruster layout)", _S),
+    "tau_alloc_v": Signal("N", "allocated force B(alpha_c) f_c of the allocator's commands, "
+                          "sway (sampled loop only, with a thruster layout)", _S),
+    "tau_alloc_r": Signal("N m", "allocated moment B(alpha_c) f_c of the allocator's commands, "
+                          "yaw (sampled loop only, with a thruster layout)", _S),
+    "alloc_err_u": Signal("N", "allocation error tau_cmd - tau_alloc, surge (sampled loop only, "
+                          "with a thruster layout)", _S),
+    "alloc_err_v": Signal("N", "allocation error tau_cmd - tau_alloc, sway (sampled loop only, "
+                          "with a thruster layout)", _S),
+    "alloc_err_r": Signal("N m", "allocation error tau_cmd - tau_alloc, yaw (sampled loop only, "
+                          "with a thruster layout)", _S),
+    "power": Signal("W", "shaft power of all thrusters at the tick, sum of 2 pi K_Q |n|^3 "
+                    "(sampled loop only, with a thruster layout)", _S),
+    # one column per thruster k = 1, 2, ... in the layout's order (stats["thrusters"])
+    "thrust_cmd_<k>": Signal("N", "thrust the allocator commands of thruster k (sampled loop "
+                             "only, with a thruster layout)", _S),
+    "angle_cmd_<k>": Signal("rad", "angle the allocator commands of thruster k (sampled loop "
+                            "only, with a thruster layout)", _S),
+    "thrust_<k>": Signal("N", "thrust K_T n|n| of thruster k at the tick (sampled loop only, "
+                         "with a thruster layout)", _S),
+    "shaft_speed_<k>": Signal("rev/s", "shaft speed n of thruster k at the tick (sampled loop "
+                              "only, with a thruster layout)", _S),
+    "angle_<k>": Signal("rad", "angle of thruster k at the tick, from x towards y (0: fixed "
+                        "thruster; sampled loop only, with a thruster layout)", _S),
+    "power_<k>": Signal("W", "shaft power 2 pi K_Q |n|^3 of thruster k at the tick (sampled "
+                        "loop only, with a thruster layout)", _S),
 }
+
+#: The per-thruster families of :data:`SIGNALS` (``thrust_<k>`` names ``thrust_1``, ...).
+THRUSTER_FAMILIES = tuple(name[:-4] for name in SIGNALS if name.endswith("_<k>"))
+
+
+def signal(name: str) -> Signal:
+    """The :class:`Signal` of a column name; ``thrust_3`` is the family ``thrust_<k>``."""
+    if name in SIGNALS:
+        return SIGNALS[name]
+    head, _, k = name.rpartition("_")
+    if head in THRUSTER_FAMILIES and k.isdigit() and int(k) >= 1:
+        return SIGNALS[f"{head}_<k>"]
+    raise KeyError(f"{name!r} is not a signal; valid: {', '.join(SIGNALS)}")
 
 
 def units_of(names) -> dict[str, str]:
     """``{name: units}`` for the given signal names, in their order."""
-    return {name: SIGNALS[name].units for name in names}
+    return {name: signal(name).units for name in names}
 
 
 def markdown_table() -> str:
