@@ -100,6 +100,16 @@ class _Context:
     time_saturated: Array
     nu: Array
     nu_hat: Array | None
+    #: With a thruster layout: demand minus allocated and minus delivered force (n, 3),
+    #: energy and time at the thrust limit per thruster (J, s); None without one.
+    alloc_error: Array | None = None
+    delivery_error: Array | None = None
+    energy: Array | None = None
+    time_at_limit: Array | None = None
+
+
+def _of_layout(value: Array | None, fn: Callable[[Array], Array], size: int = 3) -> Array:
+    return np.full(size, np.nan) if value is None else np.asarray(fn(value), dtype=float)
 
 
 def _trapz(y: Array, t: Array) -> Array:
@@ -186,6 +196,22 @@ METRICS: dict[str, Metric] = {m.name: m for m in (
            "RMS of the observer's velocity estimate minus the true nu at "
            "t >= report.transient (NaN without an observer)",
            _velocity_error, _FORCE_AXES, "late"),
+    Metric("rms_alloc_error", _FORCE_UNIT,
+           "RMS over the run of the allocation error, demanded minus allocated force "
+           "tau_cmd - B(alpha_c) f_c (NaN without a thruster layout)",
+           lambda c: _of_layout(c.alloc_error, lambda e: np.sqrt(np.mean(e**2, axis=0))),
+           _FORCE_AXES),
+    Metric("rms_delivery_error", _FORCE_UNIT,
+           "RMS over the run of the demanded minus the delivered force, tau_cmd - tau "
+           "(thruster dynamics included; NaN without a thruster layout)",
+           lambda c: _of_layout(c.delivery_error, lambda e: np.sqrt(np.mean(e**2, axis=0))),
+           _FORCE_AXES),
+    Metric("energy", ("J",), "energy the thrusters' shafts drew over the run, the integral "
+           "of 2 pi K_Q |n|^3 summed over thrusters (NaN without a thruster layout)",
+           lambda c: _of_layout(c.energy, lambda e: [np.sum(e)], 1), ("total",)),
+    Metric("time_at_limit", ("s",), "longest time any one thruster's commanded thrust sat "
+           "at its limit (per thruster: stats time_at_limit; NaN without a thruster layout)",
+           lambda c: _of_layout(c.time_at_limit, lambda e: [np.max(e)], 1), ("max",)),
 )}
 
 
@@ -229,11 +255,18 @@ def _context(result: Any) -> _Context:
     tsat = np.asarray(result.stats.get("time_saturated", np.zeros(3)), dtype=float)
     signals = getattr(result, "signals", {}) or {}
     nu_hat = signals.get("estimate.nu")
+    thr = getattr(result, "thrusters", None) or {}
+    layout: dict[str, Any] = {}
+    if thr:
+        layout = dict(alloc_error=command - thr["tau_allocated"],
+                      delivery_error=command - np.asarray(result.tau, dtype=float),
+                      energy=np.asarray(result.stats["energy"], dtype=float),
+                      time_at_limit=np.asarray(result.stats["time_at_limit"], dtype=float))
     return _Context(
         t=t, e=np.asarray(result.e, dtype=float), tau=np.asarray(result.tau, dtype=float),
         command=command, late=t >= transient, bands=bands, time_saturated=tsat,
         nu=np.asarray(result.nu, dtype=float),
-        nu_hat=None if nu_hat is None else np.asarray(nu_hat, dtype=float),
+        nu_hat=None if nu_hat is None else np.asarray(nu_hat, dtype=float), **layout,
     )
 
 

@@ -435,8 +435,8 @@ def controller_overrides(name: str, tuning: str | None, base_cfg: Mapping[str, A
 def _simulate(scenarios: list[Any], progress: Callable[[int, int], None] | None) -> tuple[
         list[Any], str]:
     """Results of one controller's runs, and how they ran ("compiled batch" or "one by one")."""
-    from shiptrack.sim.compiled.coverage import unsupported
     from shiptrack.sim.engine import simulate
+    from shiptrack.sim.engine import unsupported_sampled as unsupported  # thrusters: readable
 
     sampled = _loop_of(scenarios[0]) == "sampled"
     if sampled and all(unsupported(sc) is None for sc in scenarios):

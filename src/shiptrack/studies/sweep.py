@@ -574,8 +574,8 @@ def _simulate_group(scenarios: list, threads: int, *, sampled: bool) -> list:
     from shiptrack.sim.compiled.batch import simulate_batch
 
     if sampled:
-        from shiptrack.sim.compiled import unsupported
         from shiptrack.sim.compiled.policy import ensure_compiled
+        from shiptrack.sim.engine import unsupported_sampled as unsupported  # thrusters too
 
         if any(unsupported(sc) is not None for sc in scenarios):  # NMPC, a plugin block
             from shiptrack.sim.engine import simulate
@@ -1039,15 +1039,15 @@ def _null_bar() -> Iterator[Callable[[float, float], None]]:
 def _warm(sweep: Sweep) -> None:
     """Load (or compile, once) the compiled engines the sweep's runs need."""
     from shiptrack.io.scenario import load_scenario
-    from shiptrack.sim.compiled import unsupported
     from shiptrack.sim.compiled.policy import ensure_compiled
+    from shiptrack.sim.engine import unsupported_sampled
 
     groups = set()
     for values in {json.dumps(p) for p in sweep.points}:
         over = {**sweep.fixed, **dict(zip(sweep.varied, json.loads(values), strict=True))}
         sc = load_scenario(sweep.base, over)
-        if sc.sampled is not None and unsupported(sc) is not None:
-            continue  # the readable loop runs it (a plugin block): nothing to compile
+        if sc.sampled is not None and unsupported_sampled(sc) is not None:
+            continue  # the readable loop runs it (a plugin block, thrusters): nothing to compile
         groups.add("sampled" if sc.sampled is not None else "continuous")
         if len(groups) == 2:
             break
