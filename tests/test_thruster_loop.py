@@ -202,7 +202,7 @@ def test_feasible_demands_are_allocated_within_1_percent(supply_run):
 def _azimuth_vessel(tmp_path: Path) -> Path:
     """The supply vessel with two tunnels forward and two azimuths aft, rate-limited."""
     text = (vessel_library._vessel_dir() / "supply-vessel-dp.toml").read_text()
-    head = text[:text.index("[[thrusters]]")]
+    head = text[:text.index("\n[[thrusters]]") + 1]
     tables = ""
     for name, x in (("tunnel1", 30.0), ("tunnel2", 22.0)):
         tables += (f'[[thrusters]]\ntype = "tunnel"\nname = "{name}"\nl_x = {x}\nl_y = 0.0\n'

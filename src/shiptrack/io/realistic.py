@@ -180,10 +180,11 @@ def check_layout_keys(cfg: dict[str, Any], given: set[str], record: VesselRecord
     (the compiled loop has no allocation yet).  Without one: any ``allocation.*``
     key.
     """
+    vkey = "vessel.file" if cfg["vessel.file"] else "vessel.preset"
     if record.layout is None:
         for key in sorted(given):
             if key.startswith("allocation."):
-                raise ScenarioError(key, f"vessel {record.name!r} has no [[thrusters]] layout; "
+                raise ScenarioError(key, f"{vkey} {record.name!r} has no [[thrusters]] layout; "
                                     "allocation runs only for a vessel file with one "
                                     "(docs/thrusters.md), e.g. vessel.preset = "
                                     '"supply-vessel-dp"')
@@ -194,11 +195,11 @@ def check_layout_keys(cfg: dict[str, Any], given: set[str], record: VesselRecord
     for key in ACTUATOR_KEYS:
         if key in given and not np.array_equal(np.asarray(cfg[key], float),
                                                np.asarray(derived[key], float)):
-            raise ScenarioError(key, f"vessel {record.name!r} has a [[thrusters]] layout, whose "
+            raise ScenarioError(key, f"{vkey} {record.name!r} has a [[thrusters]] layout, whose "
                                 "force budget replaces [actuators]; give one or the other (a "
                                 "vessel file with [thrust] limits, or remove [actuators])")
     if cfg["simulation.engine"] == "fast":
-        raise ScenarioError("simulation.engine", f"vessel {record.name!r} has a [[thrusters]] "
+        raise ScenarioError("simulation.engine", f"{vkey} {record.name!r} has a [[thrusters]] "
                             "layout; thrust allocation runs on the readable sampled loop only "
                             '(the compiled loop has none yet); use "auto" or "reference"')
     cfg.update(derived)
