@@ -157,7 +157,7 @@ def _actuators(cfg: dict[str, Any]) -> Actuators | None:
 ACTUATOR_KEYS = ("actuators.limit", "actuators.rate_limit", "actuators.time_constant")
 
 
-def layout_actuators(layout: ThrusterLayout) -> dict[str, list[float]]:
+def layout_actuators(layout: ThrusterLayout) -> dict[str, Any]:
     """The per-axis ``actuators.*`` values a layout stands for (what the tuning rules see).
 
     ``limit``: the symmetric force budget ``min(-tau_min, tau_max)`` per axis
@@ -167,7 +167,7 @@ def layout_actuators(layout: ThrusterLayout) -> dict[str, list[float]]:
     lo, hi = force_budget(layout)
     lag = max(t.shaft.time_constant for t in layout.thrusters)
     return {"actuators.limit": np.minimum(-lo, hi).tolist(),
-            "actuators.rate_limit": [float("inf")] * 3,
+            "actuators.rate_limit": float("inf"),      # as the key's default: none
             "actuators.time_constant": [float(lag)] * 3}
 
 
@@ -193,8 +193,8 @@ def check_layout_keys(cfg: dict[str, Any], given: set[str], record: VesselRecord
         return
     derived = layout_actuators(record.layout)
     for key in ACTUATOR_KEYS:
-        if key in given and not np.array_equal(np.asarray(cfg[key], float),
-                                               np.asarray(derived[key], float)):
+        if key in given and not np.array_equal(np.broadcast_to(np.asarray(cfg[key], float), 3),
+                                               np.broadcast_to(np.asarray(derived[key], float), 3)):
             raise ScenarioError(key, f"{vkey} {record.name!r} has a [[thrusters]] layout, whose "
                                 "force budget replaces [actuators]; give one or the other (a "
                                 "vessel file with [thrust] limits, or remove [actuators])")
