@@ -81,7 +81,9 @@ def test_velocity_estimation_error_and_its_absence():
 
 def test_every_column_has_a_unit_and_summary_carries_them():
     cols = metrics.names()
-    assert len(cols) == len(set(cols)) == 3 * len(metrics.METRICS)
+    # one column per axis: three for the per-axis metrics, one for a total (energy, J)
+    assert len(cols) == len(set(cols)) == sum(len(m.axes) for m in metrics.METRICS.values())
+    assert metrics.unit_of("energy_total_J") == "J"
     assert metrics.unit_of("iae_psi_rad_s") == "rad s"
     with pytest.raises(KeyError, match="not a metric column"):
         metrics.unit_of("nope")
@@ -121,3 +123,24 @@ def test_late_force_metrics_read_the_error_window_and_peak_tau_the_whole_run():
     assert "rms_tau_r_N_m" in metrics.names()  # the column keeps its name
     with pytest.raises(ValueError, match="window must be one of late, run"):
         metrics.Metric("x", ("m",) * 3, "x", lambda c: c, window="transient")
+
+
+def test_thruster_metrics_are_nan_without_a_layout_and_read_the_run_with_one():
+    """By hand on a two-tick fake run: RMS of demand minus allocated and delivered."""
+    from shiptrack.sim.result import Status
+
+    t = np.array([0.0, 0.1])
+    cmd = np.array([[3.0, 0.0, 0.0], [0.0, 4.0, 0.0]])
+    run = SimpleNamespace(t=t, e=np.zeros((2, 3)), tau=cmd * 0.5, tau_command=cmd,
+                          nu=np.zeros((2, 3)), status=Status.OK, stats={}, signals={})
+    m = metrics.evaluate(run, ["rms_alloc_error", "energy", "time_at_limit"])
+    assert all(v is None for v in m.values())
+    run.thrusters = {"tau_allocated": cmd * 0.0}
+    run.stats = {"energy": np.array([1.0, 2.5]), "time_at_limit": np.array([0.1, 0.0])}
+    m = metrics.evaluate(run, ["rms_alloc_error", "rms_delivery_error", "energy",
+                               "time_at_limit"])
+    assert m["rms_alloc_error_u_N"] == pytest.approx(np.sqrt(9 / 2))
+    assert m["rms_alloc_error_v_N"] == pytest.approx(np.sqrt(16 / 2))
+    assert m["rms_delivery_error_v_N"] == pytest.approx(np.sqrt(4 / 2))
+    assert m["rms_alloc_error_r_N_m"] == 0.0
+    assert m["energy_total_J"] == 3.5 and m["time_at_limit_max_s"] == 0.1

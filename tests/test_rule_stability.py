@@ -93,7 +93,7 @@ def _decay(kind, m, d, T, h, kp, kd, ki, gain=1.0):
 
 
 #: The built-in sampled scenarios (a new one fails the next test until it is added here).
-SAMPLED = ("realistic-monohull", "realistic-cybership2")
+SAMPLED = ("realistic-monohull", "realistic-cybership2", "realistic-supply-dp")
 
 
 def test_every_builtin_sampled_scenario_is_checked():
@@ -106,12 +106,13 @@ def test_rule_gains_are_stable_with_a_margin(name, kind):
     sc = load_scenario(name, {"controller.type": kind, "controller.tuning": "bandwidth"})
     ctrl = sc.sampled.controller
     law, h = ctrl.law, ctrl.period
-    act = sc.sampled.actuators
+    # the per-axis lag the rule sees: [actuators], or a thruster layout's slowest shaft
+    lag = np.broadcast_to(np.asarray(sc.config["actuators.time_constant"], dtype=float), 3)
     omega_b = np.asarray(sc.config["controller.bandwidth"], dtype=float)
     M, D = np.asarray(law.vessel.M), np.asarray(law.vessel.D)
     ki = law.ki if kind == "pid" else np.zeros(3)
     for i in range(3):
-        args = (M[i, i], D[i, i], float(act.time_constant[i]), h,
+        args = (M[i, i], D[i, i], float(lag[i]), h,
                 float(law.kp[i]), float(law.kd[i]), float(ki[i]))
         rate_c, rate_d = _decay(kind, *args)
         assert rate_c >= DECAY_FRACTION * omega_b[i], (i, rate_c, omega_b[i])

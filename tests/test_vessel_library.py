@@ -37,9 +37,8 @@ def test_every_vessel_has_citation_units_and_a_valid_model(name):
     assert r.name == name
     assert len(r.citation) > 40 and r.title
     assert {"M", "D"} <= set(r.units)
-    assert r.hull is not None and r.wind is not None
-    # per-axis [thrust] limits or a [[thrusters]] layout (whose budget replaces them), one of them
-    assert (r.actuators is not None) != (r.layout is not None)
+    # per-axis [thrust] limits, or those a [[thrusters]] layout stands for (layout_thrust)
+    assert r.hull is not None and r.wind is not None and r.actuators is not None
     v = r.vessel()
     assert np.all(np.linalg.eigvalsh(v.M) > 0)
     assert r.plant().M.shape == (3, 3)

@@ -50,8 +50,8 @@ from shiptrack.world.environment import (
 from shiptrack.world.propulsion import ThrusterDynamics
 from shiptrack.world.reference import Reference
 from shiptrack.world.sensors import Compass, Gnss, SensorSuite
-from shiptrack.world.thrusters import LayoutError, ThrusterLayout, force_budget
-from shiptrack.world.vessel_library import VesselRecord
+from shiptrack.world.thrusters import LayoutError, ThrusterLayout
+from shiptrack.world.vessel_library import VesselRecord, layout_thrust
 
 __all__ = ["SampledSetup", "sampled_setup", "layout_actuators", "check_layout_keys",
            "ACTUATOR_KEYS", "bandwidth", "full_state_law", "observer_block",
@@ -158,17 +158,13 @@ ACTUATOR_KEYS = ("actuators.limit", "actuators.rate_limit", "actuators.time_cons
 
 
 def layout_actuators(layout: ThrusterLayout) -> dict[str, Any]:
-    """The per-axis ``actuators.*`` values a layout stands for (what the tuning rules see).
-
-    ``limit``: the symmetric force budget ``min(-tau_min, tau_max)`` per axis
-    (:func:`~shiptrack.world.thrusters.force_budget`); ``rate_limit``: none;
-    ``time_constant``: the slowest shaft's time constant, on every axis.
-    """
-    lo, hi = force_budget(layout)
-    lag = max(t.shaft.time_constant for t in layout.thrusters)
-    return {"actuators.limit": np.minimum(-lo, hi).tolist(),
+    """The per-axis ``actuators.*`` values a layout stands for (what the tuning rules see):
+    :func:`shiptrack.world.vessel_library.layout_thrust` (the symmetric force budget, no
+    rate limit, the slowest shaft's lag)."""
+    act = layout_thrust(layout)
+    return {"actuators.limit": act.limit.tolist(),
             "actuators.rate_limit": float("inf"),      # as the key's default: none
-            "actuators.time_constant": [float(lag)] * 3}
+            "actuators.time_constant": act.time_constant.tolist()}
 
 
 def check_layout_keys(cfg: dict[str, Any], given: set[str], record: VesselRecord) -> None:

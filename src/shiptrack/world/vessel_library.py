@@ -56,6 +56,7 @@ from shiptrack.world.thrusters import LayoutError, ThrusterLayout, force_budget,
 
 __all__ = [
     "VesselRecord", "available", "load", "load_file", "FORMS", "FILE_SECTIONS", "LibraryError",
+    "layout_thrust",
 ]
 
 Array = NDArray[np.float64]
@@ -163,9 +164,12 @@ class VesselRecord:
     hull : HullBox or None
     wind : WindCoefficients or None
     actuators : Actuators or None
-        Thrust limits, rate limits and lag.
+        Thrust limits, rate limits and lag: the ``[thrust]`` table, or for a vessel
+        with a layout the per-axis model it stands for (:func:`layout_thrust`), which
+        the tuning rules read.
     layout : ThrusterLayout or None
-        The ``[[thrusters]]`` layout (not yet used by the loops; docs/thrusters.md).
+        The ``[[thrusters]]`` layout (the sampled loop allocates over it;
+        docs/thrusters.md).
     assumed : tuple of str
         Fields that are assumptions, not source data.
     path : str
@@ -242,6 +246,18 @@ class VesselRecord:
         else:
             raise ValueError(f"damping must be 'linear' or 'operating-point', got {damping!r}")
         return Vessel(M=self.M, D=D, name=self.name, source=self.citation)
+
+
+def layout_thrust(layout: ThrusterLayout) -> Actuators:
+    """The per-axis thrusters a layout stands for, for the tuning rules (docs/thrusters.md).
+
+    ``limit``: the symmetric force budget ``min(-tau_min, tau_max)`` per axis
+    (:func:`~shiptrack.world.thrusters.force_budget`); no rate limit;
+    ``time_constant``: the slowest shaft's, on every axis.
+    """
+    lo, hi = force_budget(layout)
+    return Actuators(limit=np.minimum(-lo, hi), rate_limit=math.inf,
+                     time_constant=max(t.shaft.time_constant for t in layout.thrusters))
 
 
 def _vessel_dir():
@@ -427,6 +443,7 @@ def _parse(data: dict, where: str) -> VesselRecord:
             layout = parse_layout(data["thrusters"], underactuated=underactuated, name=name)
         except LayoutError as exc:
             raise LibraryError(f"{where}: {exc}") from None
+        act = layout_thrust(layout)
     fields = data.get("assumed", {}).get("fields", [])
     if not isinstance(fields, list) or not all(isinstance(f, str) for f in fields):
         raise LibraryError(f"{where}: assumed.fields must be a list of strings, got {fields!r}")
