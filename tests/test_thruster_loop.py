@@ -256,3 +256,27 @@ def test_qp_beats_the_clipped_pseudo_inverse_while_saturating(seed):
         out[kind] = (float(np.sqrt(np.mean(np.sum(err ** 2, axis=1)))), r)
     assert np.any(out["qp"][1].saturated) and np.any(out["pinv"][1].saturated)
     assert out["qp"][0] < 0.97 * out["pinv"][0]
+
+
+def test_a_failing_allocator_ends_the_run_with_a_status_not_an_exception():
+    from shiptrack.sim.sampled_loop import LoopOptions, simulate_sampled
+
+    class Failing:
+        def initial_state(self):
+            return 0
+
+        def step(self, state, tau, t):
+            if t > 0.25:
+                raise RuntimeError("no solution")
+            return ThrusterCommand(np.zeros(6), np.zeros(6)), state
+
+    sc = shiptrack.load_scenario(SUPPLY)
+    s = sc.sampled
+    r = simulate_sampled(s.controller, s.plant, sc.eta0, sc.nu0, sensors=s.sensors,
+                         options=LoopOptions(t_final=1.0), reference=sc.reference,
+                         observer=s.observer, allocator=Failing(), thrusters=s.thrusters)
+    assert r.status.value == "solver_failed" and "allocation failed at t = 0.3 s" in r.message
+    assert r.thrusters["thrust"].shape == (len(r.t), 6)
+    with pytest.raises(ValueError, match="actuators"):
+        simulate_sampled(s.controller, s.plant, sc.eta0, sc.nu0, reference=sc.reference,
+                         actuators=object(), allocator=Failing(), thrusters=s.thrusters)

@@ -311,7 +311,8 @@ class ThrusterSet(Protocol):
     ``[0, dt]`` (the force on the hull ``B(alpha(s)) T(n(s))``, N, N, N m)
     with ``end`` (the next state), ``kinks``, ``thrust(s)``, ``speed(s)``,
     ``angle(s)``, ``power(s)`` and ``energy()``; ``force(thrust, angle)`` is
-    ``B(alpha) f``; ``at_limit(command)`` flags commands at a thrust limit.
+    ``B(alpha) f``; ``at_limit(command)`` flags commands at a thrust limit;
+    ``budget`` is the per-axis ``(tau_min, tau_max)`` of the layout (N, N, N m).
     Shipped: :class:`shiptrack.world.propulsion.ThrusterDynamics`.
     """
 

@@ -527,7 +527,17 @@ def simulate_sampled(
         rec["cmd"].append(command)
         tcmd = None
         if thrusters is not None and command.shape == (3,):
-            tcmd, astate = allocator.step(astate, command, t)
+            try:
+                tcmd, astate = allocator.step(astate, command, t)
+            except (RuntimeError, ValueError, ArithmeticError) as exc:  # e.g. the QP solver
+                status, message = Status.SOLVER_FAILED, f"allocation failed at t = {t:.6g} s: {exc}"
+                rec["applied"].append(np.full(3, np.nan))
+                rec["env"].append(env.force(t, y[:3], y[3:]))
+                rec["cur"].append(env.current_velocity(t))
+                rec["sat"].append(np.zeros(3, bool))
+                for key in thr_rec:
+                    thr_rec[key].append(np.full(3 if key == "tau_allocated" else n_thr, np.nan))
+                break
             seg = thrusters.segment(tstate, tcmd, h)
             _record_thrusters(thr_rec, thrusters, tcmd, seg)
             sat = (command > budget_hi) | (command < budget_lo)
