@@ -153,6 +153,7 @@ def supply_run():
     return shiptrack.simulate(sc)
 
 
+@pytest.mark.slow
 def test_supply_dp_runs_200_s(supply_run):
     r = supply_run
     assert r.success, r.message
@@ -171,6 +172,7 @@ def test_supply_dp_runs_200_s(supply_run):
     assert df.attrs["units"]["shaft_speed_1"] == "rev/s"
 
 
+@pytest.mark.slow
 def test_energy_equals_the_integral_of_the_power_signal(supply_run):
     r = supply_run
     p = r.columns()["power"]
@@ -181,6 +183,7 @@ def test_energy_equals_the_integral_of_the_power_signal(supply_run):
     assert np.trapezoid(p, r.t) == pytest.approx(energy, rel=2e-3)
 
 
+@pytest.mark.slow
 def test_feasible_demands_are_allocated_within_1_percent(supply_run):
     """Ticks where the unclipped weighted pseudo-inverse is inside the thrust limits are
     feasible (an independent test); there the QP's B f_c meets the demand to 1 %."""
@@ -241,6 +244,7 @@ def test_azimuth_commands_respect_thrust_rate_and_slew_over_a_run(tmp_path):
     assert np.max(np.abs(f[0])) > 0 and r.stats["allocation"]["type"] == "qp"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1])
 def test_qp_beats_the_clipped_pseudo_inverse_while_saturating(seed):
     """The budget-normalised RMS of demand minus allocated force, paired on one sea."""
