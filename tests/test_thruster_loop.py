@@ -284,3 +284,21 @@ def test_a_failing_allocator_ends_the_run_with_a_status_not_an_exception():
     with pytest.raises(ValueError, match="actuators"):
         simulate_sampled(s.controller, s.plant, sc.eta0, sc.nu0, reference=sc.reference,
                          actuators=object(), allocator=Failing(), thrusters=s.thrusters)
+
+
+def test_an_underactuated_layout_is_exit_2_naming_the_vessel_file(tmp_path):
+    text = (vessel_library._vessel_dir() / "supply-vessel-dp.toml").read_text()
+    head = text[:text.index("\n[[thrusters]]") + 1].replace(
+        '[vessel]\n', '[vessel]\nunderactuated = true\n', 1)
+    tables = "".join(f'[[thrusters]]\ntype = "main"\nname = "m{i}"\nl_x = -38.0\nl_y = {y}\n'
+                     "kt_forward = 31.2\nmax_rpm = 160.0\n\n"
+                     for i, y in enumerate((8.0, -8.0)))
+    path = tmp_path / "twin.toml"
+    path.write_text(head + tables)
+    assert vessel_library.load_file(path).actuators is None   # no per-axis model stands for it
+    file = tmp_path / "twin-dp.toml"
+    file.write_text(builtin_text(SUPPLY).replace('preset = "supply-vessel-dp"',
+                                                 f'file = "{path.as_posix()}"'))
+    with pytest.raises(ScenarioError) as err:
+        shiptrack.load_scenario(str(file))
+    assert err.value.where == "vessel.file" and "underactuated" in err.value.problem

@@ -37,7 +37,7 @@ def test_every_vessel_has_citation_units_and_a_valid_model(name):
     assert r.name == name
     assert len(r.citation) > 40 and r.title
     assert {"M", "D"} <= set(r.units)
-    # per-axis [thrust] limits, or those a [[thrusters]] layout stands for (layout_thrust)
+    # per-axis [thrust] limits, or those a fully actuated [[thrusters]] layout stands for
     assert r.hull is not None and r.wind is not None and r.actuators is not None
     v = r.vessel()
     assert np.all(np.linalg.eigvalsh(v.M) > 0)

@@ -162,6 +162,9 @@ def layout_actuators(layout: ThrusterLayout) -> dict[str, Any]:
     :func:`shiptrack.world.vessel_library.layout_thrust` (the symmetric force budget, no
     rate limit, the slowest shaft's lag)."""
     act = layout_thrust(layout)
+    if act is None:
+        raise ValueError("the layout has no authority both ways on some axis (underactuated); "
+                         "the sampled loop does not run such layouts yet")
     return {"actuators.limit": act.limit.tolist(),
             "actuators.rate_limit": float("inf"),      # as the key's default: none
             "actuators.time_constant": act.time_constant.tolist()}
@@ -187,7 +190,10 @@ def check_layout_keys(cfg: dict[str, Any], given: set[str], record: VesselRecord
         return
     if cfg["simulation.loop"] != "sampled":
         return
-    derived = layout_actuators(record.layout)
+    try:
+        derived = layout_actuators(record.layout)
+    except ValueError as exc:
+        raise ScenarioError(vkey, f"{record.name!r}: {exc}") from None
     for key in ACTUATOR_KEYS:
         if key in given and not np.array_equal(np.broadcast_to(np.asarray(cfg[key], float), 3),
                                                np.broadcast_to(np.asarray(derived[key], float), 3)):

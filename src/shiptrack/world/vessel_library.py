@@ -248,14 +248,18 @@ class VesselRecord:
         return Vessel(M=self.M, D=D, name=self.name, source=self.citation)
 
 
-def layout_thrust(layout: ThrusterLayout) -> Actuators:
+def layout_thrust(layout: ThrusterLayout) -> Actuators | None:
     """The per-axis thrusters a layout stands for, for the tuning rules (docs/thrusters.md).
 
     ``limit``: the symmetric force budget ``min(-tau_min, tau_max)`` per axis
     (:func:`~shiptrack.world.thrusters.force_budget`); no rate limit;
-    ``time_constant``: the slowest shaft's, on every axis.
+    ``time_constant``: the slowest shaft's, on every axis.  None for a layout
+    with no authority both ways on some axis (an underactuated one): no per-axis
+    model stands for it.
     """
     lo, hi = force_budget(layout)
+    if not np.all(np.minimum(-lo, hi) > 0):
+        return None
     return Actuators(limit=np.minimum(-lo, hi), rate_limit=math.inf,
                      time_constant=max(t.shaft.time_constant for t in layout.thrusters))
 
