@@ -13,7 +13,6 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -202,46 +201,25 @@ def test_feasible_demands_are_allocated_within_1_percent(supply_run):
     assert np.max(rel) < 0.01
 
 
-def _azimuth_vessel(tmp_path: Path) -> Path:
-    """The supply vessel with two tunnels forward and two azimuths aft, rate-limited."""
-    text = (vessel_library._vessel_dir() / "supply-vessel-dp.toml").read_text()
-    head = text[:text.index("\n[[thrusters]]") + 1]
-    tables = ""
-    for name, x in (("tunnel1", 30.0), ("tunnel2", 22.0)):
-        tables += (f'[[thrusters]]\ntype = "tunnel"\nname = "{name}"\nl_x = {x}\nl_y = 0.0\n'
-                   "kt_forward = 3.2\nkq_forward = 0.952\nmax_rpm = 250.0\n"
-                   "time_constant = 1.0\nthrust_rate = 1.0e5\n\n")
-    for name, y in (("azimuth-starboard", 6.0), ("azimuth-port", -6.0)):
-        tables += (f'[[thrusters]]\ntype = "azimuth"\nname = "{name}"\nl_x = -35.0\n'
-                   f"l_y = {y}\nkt_forward = 20.0\nkq_forward = 9.0\nmax_rpm = 160.0\n"
-                   "time_constant = 1.0\nthrust_rate = 1.0e5\nangle_rate = 0.05\n\n")
-    path = tmp_path / "azimuth-vessel.toml"
-    path.write_text(head.replace('name = "supply-vessel-dp"', 'name = "supply-azimuth"')
-                    + tables + '[assumed]\nfields = ["thrusters"]\n')
-    return path
-
-
-def test_azimuth_commands_respect_thrust_rate_and_slew_over_a_run(tmp_path):
-    path = _azimuth_vessel(tmp_path)
-    text = builtin_text(SUPPLY).replace('preset = "supply-vessel-dp"',
-                                        f'file = "{path.as_posix()}"')
-    file = tmp_path / "azimuth.toml"
-    file.write_text(text)
-    sc = shiptrack.load_scenario(str(file), overrides={"simulation.t_final": 30.0})
+def test_azimuth_commands_respect_thrust_rate_and_slew_over_a_run():
+    """realistic-supply-azimuth-dp: 1.6e5 N/s on every thrust, 0.2 rad/s on the azimuths."""
+    sc = shiptrack.load_scenario("realistic-supply-azimuth-dp",
+                                 overrides={"simulation.t_final": 30.0})
     r = shiptrack.simulate(sc)
     assert r.success, r.message
-    h = r.stats["period"]
+    h, rate, slew = r.stats["period"], 1.6e5, 0.2
     f, a = r.thrusters["thrust_cmd"], r.thrusters["angle_cmd"]
     lo, hi = sc.sampled.thrusters.layout.thrust_limits()
     assert np.all(f >= lo - 1e-9) and np.all(f <= hi + 1e-9)
-    assert np.max(np.abs(np.diff(f, axis=0))) <= 1e5 * h * (1 + 1e-9)
-    assert np.all(np.abs(f[0]) <= 1e5 * h * (1 + 1e-9))          # from rest
-    assert np.max(np.abs(np.diff(a[:, 2:], axis=0))) <= 0.05 * h * (1 + 1e-9)
-    assert np.any(np.abs(np.diff(a[:, 2:], axis=0)) > 0.5 * 0.05 * h)  # the azimuths turn
-    assert np.all(a[:, :2] == 0.0)
+    assert np.max(np.abs(np.diff(f, axis=0))) <= rate * h * (1 + 1e-9)
+    assert np.all(np.abs(f[0]) <= rate * h * (1 + 1e-9))         # from rest
+    assert np.max(np.abs(np.diff(f, axis=0))) > 0.99 * rate * h  # the limit binds
+    assert np.max(np.abs(np.diff(a[:, 4:], axis=0))) <= slew * h * (1 + 1e-9)
+    assert np.any(np.abs(np.diff(a[:, 4:], axis=0)) > 0.5 * slew * h)  # the azimuths turn
+    assert np.all(a[:, :4] == 0.0)
     # the delivered angle follows the commanded one at the slew rate (a pure slew)
-    assert np.max(np.abs(np.diff(r.thrusters["angle"][:, 2:], axis=0))) <= 0.05 * h * (1 + 1e-9)
-    assert np.max(np.abs(f[0])) > 0 and r.stats["allocation"]["type"] == "qp"
+    assert np.max(np.abs(np.diff(r.thrusters["angle"][:, 4:], axis=0))) <= slew * h * (1 + 1e-9)
+    assert r.stats["allocation"]["type"] == "qp"
 
 
 @pytest.mark.slow

@@ -22,7 +22,7 @@ from shiptrack.world import vessel_library as lib
 from shiptrack.world.reference import Sinusoid
 
 NAMES = ["cybership2", "monohull-32m", "monohull-32m-ocr", "pettersen-nijmeijer-model-ship",
-         "supply-vessel", "supply-vessel-dp"]
+         "supply-vessel", "supply-vessel-azimuth", "supply-vessel-dp"]
 
 
 def test_library_lists_every_vessel():

@@ -245,7 +245,7 @@ OBSERVER_TYPES = ("none", "passive", "ekf", "high-gain")
 TUNING_CHOICES = ("scenario", "bandwidth", "tuned")
 VESSEL_NAMES = (
     "monohull-32m", "monohull-32m-ocr", "cybership2", "pettersen-nijmeijer-model-ship",
-    "supply-vessel", "supply-vessel-dp",
+    "supply-vessel", "supply-vessel-dp", "supply-vessel-azimuth",
 )
 
 
