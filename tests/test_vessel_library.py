@@ -22,7 +22,7 @@ from shiptrack.world import vessel_library as lib
 from shiptrack.world.reference import Sinusoid
 
 NAMES = ["cybership2", "monohull-32m", "monohull-32m-ocr", "pettersen-nijmeijer-model-ship",
-         "supply-vessel"]
+         "supply-vessel", "supply-vessel-azimuth", "supply-vessel-dp"]
 
 
 def test_library_lists_every_vessel():
@@ -37,6 +37,7 @@ def test_every_vessel_has_citation_units_and_a_valid_model(name):
     assert r.name == name
     assert len(r.citation) > 40 and r.title
     assert {"M", "D"} <= set(r.units)
+    # per-axis [thrust] limits, or those a fully actuated [[thrusters]] layout stands for
     assert r.hull is not None and r.wind is not None and r.actuators is not None
     v = r.vessel()
     assert np.all(np.linalg.eigvalsh(v.M) > 0)
