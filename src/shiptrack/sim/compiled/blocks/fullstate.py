@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from shiptrack.sim.compiled.blocks._observer import diag3
 from shiptrack.sim.compiled.equations import (
     body_to_earth,
     coriolis_apply,
@@ -231,18 +232,6 @@ def backstepping_step(state: np.ndarray, y: np.ndarray, t: float, params: np.nda
     _finish(params, zdot, out_command, out_state)
 
 
-def _diag3(value: Any, name: str) -> np.ndarray:
-    """A gain given as a number, 3 numbers or a diagonal 3x3 matrix: its 3 diagonal entries."""
-    a = np.asarray(value, dtype=float)
-    if a.ndim == 0:
-        return np.full(3, float(a))
-    if a.shape == (3,):
-        return a
-    if a.shape == (3, 3) and np.array_equal(a, np.diag(np.diag(a))):
-        return np.diag(a).copy()
-    raise TypeError(f"{name}: the compiled loop takes diagonal gains, got shape {a.shape}")
-
-
 def pack(controller: Any, kind: str) -> np.ndarray:
     """``params`` of the step of a ``SampledFullState`` whose law is ``kind`` (``F_*``)."""
     law = controller.law
@@ -251,12 +240,12 @@ def pack(controller: Any, kind: str) -> np.ndarray:
     p[F_D:F_D + 9] = np.asarray(law.vessel.D, dtype=float).ravel()
     p[F_H] = controller.period
     p[F_REF:F_REF + 15] = reference_params(law.reference)
-    p[F_KP:F_KP + 3] = _diag3(law.kp, "kp")
-    p[F_KD:F_KD + 3] = _diag3(law.kd, "kd")
+    p[F_KP:F_KP + 3] = diag3(law.kp, "kp")
+    p[F_KD:F_KD + 3] = diag3(law.kd, "kd")
     if kind == "backstepping":
-        p[F_LAM:F_LAM + 3] = _diag3(law.lam, "lam")
+        p[F_LAM:F_LAM + 3] = diag3(law.lam, "lam")
     if kind == "pid":
-        p[F_KI:F_KI + 3] = _diag3(law.ki, "ki")
+        p[F_KI:F_KI + 3] = diag3(law.ki, "ki")
         if law.anti_windup:
             p[F_AW] = 1.0
             p[F_AWLIM:F_AWLIM + 3] = law.limit
