@@ -37,11 +37,11 @@ MIN_EFFECT_PCT = 1.0
 #: The physical floor of each metric unit: below it a reference value is "about zero".
 #: 1 mm of position, 1e-4 rad of heading, 1 N of force, 1 N m of moment; an integral
 #: over time takes the floor times one second (m s, m2 s, ...), a velocity the floor
-#: per second; 10 ms of time.
+#: per second; 10 ms of time; 1 J of energy (1 N over 1 m: the thruster metrics).
 FLOORS: dict[str, float] = {
     "m": 1e-3, "rad": 1e-4, "N": 1.0, "N m": 1.0,
     "m s": 1e-3, "rad s": 1e-4, "m2 s": 1e-6, "rad2 s": 1e-8, "m s2": 1e-3, "rad s2": 1e-4,
-    "N2 s": 1.0, "N2 m2 s": 1.0, "m/s": 1e-3, "rad/s": 1e-4, "s": 1e-2,
+    "N2 s": 1.0, "N2 m2 s": 1.0, "m/s": 1e-3, "rad/s": 1e-4, "s": 1e-2, "J": 1.0,
 }
 
 
