@@ -49,7 +49,8 @@ def test_the_data_was_made_before_the_move():
     assert {"passive", "ekf", "high-gain", None} <= observers
 
 
-def _check(case: str, tol: float) -> None:
+def _check(case: str, tol: float) -> float:
+    """Rerun ``case`` and check it against the stored run; its largest position gap (m)."""
     info = META["cases"][case]
     res = simulate(load_scenario(MAKE.scenario_file(info["scenario"]),
                                  MAKE.overrides(info["controller"], info["engine"])))
@@ -65,14 +66,15 @@ def _check(case: str, tol: float) -> None:
     scale = np.maximum(np.abs(STORED[f"{case}/tau_command"]).max(axis=0), 1.0)
     np.testing.assert_allclose(res.tau_command[idx] / scale,
                                STORED[f"{case}/tau_command"] / scale, rtol=0, atol=1e3 * tol)
+    return float(gap)
 
 
 @pytest.mark.parametrize("case", COMPILED)
 def test_compiled_loop_reproduces_stored_runs(case):
-    _check(case, 1e-7)
+    assert _check(case, 1e-7) <= 1e-7
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("case", READABLE)
 def test_readable_loop_reproduces_stored_runs(case):
-    _check(case, 1e-9)
+    assert _check(case, 1e-9) <= 1e-9
