@@ -269,10 +269,66 @@ def _build_parser() -> argparse.ArgumentParser:
                      "(default realistic-monohull)")
     chk.add_argument("--trials", type=int, default=20, help="random inputs (default 20)")
     chk.add_argument("--seed", type=int, default=0, help="seed of the random inputs")
+    _interop_commands(command)
     command("controllers", "list the controller names of 'shiptrack compare'",
             "Each name is a set of scenario overrides; the list gives them, the loops the "
             "name applies to and what it is.")
     return parser
+
+
+def _interop_commands(command) -> None:
+    """``export-bag``, ``export-nmea`` and ``replay`` (docs/interop.md; the interop extra)."""
+    origin = ("latitude,longitude of the local frame's origin, degrees WGS 84 (default "
+              "63.4389,10.3995, the NTNU basin in Trondheim)")
+    bag = command("export-bag", "write a run folder as a ROS 2 bag (MCAP or rosbag2 sqlite3)",
+                  "Standard messages: nav_msgs/Odometry of the ship and the reference, "
+                  "geometry_msgs/WrenchStamped of the commanded, applied and environmental "
+                  "forces, sensor_msgs/NavSatFix of the GNSS, sensor_msgs/Imu of the compass "
+                  "and gyro, the scenario as a std_msgs/String; frames map (ENU) and "
+                  "base_link (FLU) of REP 103 (docs/interop.md).")
+    bag.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a 'shiptrack run' folder")
+    bag.add_argument("--out", type=Path, required=True,
+                     help="FILE.mcap (one MCAP file), or a rosbag2 folder (FILE.db3 or no "
+                     "extension: sqlite3)")
+    bag.add_argument("--format", choices=("mcap", "sqlite3"), default=None,
+                     help="storage, when the extension does not say")
+    bag.add_argument("--origin", default=None, metavar="LAT,LON", help=origin)
+    bag.add_argument("--force", action="store_true", help="replace --out if it exists")
+    nmea = command("export-nmea", "write a run folder's GNSS, compass and gyro as NMEA 0183",
+                   "GGA and RMC per GNSS fix, HDT per heading, ROT per gyro sample, each with "
+                   "a TAG block time stamp (docs/interop.md).")
+    nmea.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a 'shiptrack run' folder")
+    nmea.add_argument("--out", type=Path, required=True, help="the .nmea file to write")
+    nmea.add_argument("--origin", default=None, metavar="LAT,LON", help=origin)
+    nmea.add_argument("--force", action="store_true", help="replace --out if it exists")
+    rep = command("replay", "feed a recorded bag's or NMEA log's measurements through an observer",
+                  "Reads GNSS, heading, yaw rate and (from a bag) the commanded forces, runs "
+                  "the observer offline as the sampled loop does, and writes its estimates "
+                  "like a run into --out (timeseries.csv, timeseries.nc, summary.json).  The "
+                  "gains are the recorded scenario's, or --scenario's, with --set on top.  "
+                  "Exit 2 for a log without commanded forces and a model-based observer "
+                  "(ekf, passive) unless --zero-force (docs/interop.md).")
+    rep.add_argument("log", type=Path, metavar="BAG_OR_NMEA",
+                     help="a .mcap file, a rosbag2 folder, or an NMEA 0183 log")
+    rep.add_argument("--observer", required=True, choices=("ekf", "passive", "high-gain"),
+                     help="the observer to run")
+    rep.add_argument("--out", type=Path, required=True, help="output directory")
+    rep.add_argument("--scenario", default=None,
+                     help="built-in name or .toml path giving the vessel and gains (default: "
+                     "the one the bag records; required for NMEA)")
+    rep.add_argument("--set", dest="overrides", action="append", default=[],
+                     metavar="KEY=VALUE", help="override a key, e.g. --set "
+                     "'observer.bandwidth=[0.5,0.5,1.0]'")
+    rep.add_argument("--origin", default=None, metavar="LAT,LON",
+                     help="origin of the local frame (default: the log's recorded one, else "
+                     "its first fix)")
+    rep.add_argument("--topic", action="append", default=[], metavar="STREAM=TOPIC",
+                     help="a bag's topic for gnss, imu or tau_cmd (default /shiptrack/...)")
+    rep.add_argument("--zero-force", action="store_true",
+                     help="feed a model-based observer zero force when the log has no "
+                     "commands (a model error: say so when reporting)")
+    rep.add_argument("--force", action="store_true",
+                     help="write into a non-empty --out not written by replay")
 
 
 def _engine_line(scenario, result) -> str:
@@ -475,6 +531,10 @@ def main(argv: list[str] | None = None) -> int:
             print(rep["markdown"], end="")
             log.info(f"wrote {', '.join(str(p) for p in rep['files'])}")
             return EXIT_OK
+        if args.command in ("export-bag", "export-nmea", "replay"):
+            from shiptrack.io.interop import main_interop
+
+            return main_interop(args)
         if args.command == "check-block":
             from shiptrack.blocks import ContractError
             from shiptrack.io.check_block import check_block
