@@ -278,6 +278,7 @@ FIXTURE = "\r\n".join([
     nmea.sentence("GPRMC,120000.00,A,6326.3340,N,01023.9700,E,0.1,45.0,020126,,,A"),  # dup
     nmea.sentence("HEHDT,90.0,T"),
     nmea.sentence("GPVTG,45.0,T,,M,0.1,N,0.2,K,A"),
+    nmea.sentence("TIROT,-12.0,A"),                               # to port, 12 deg/min
     "$GPGGA,120001.00,6326.3341,N,01023.9701,E,1,08,0.9,1.0,M,0.0,M,,",  # no checksum
     nmea.sentence("GPGGA,120001.00,6326.3341,N,01023.9701,E,0,08,0.9,1.0,M,0.0,M,,"),  # no fix
     nmea.sentence("GPRMC,120002.00,V,6326.3342,N,01023.9702,E,,,020126,,,N"),  # void
@@ -297,8 +298,10 @@ def test_fixture_log_counts_what_it_skips(tmp_path):
         "skipped:untimed:HDT": 1, "skipped:not_nmea": 1, "skipped:bad_checksum": 1,
         "skipped:no_checksum": 1, "skipped:duplicate:RMC": 1, "skipped:no_fix:GGA": 1,
         "skipped:no_fix:RMC": 1, "skipped:malformed:HDT": 1,
-        "read:GGA": 1, "read:RMC": 1, "read:HDT": 1, "read:VTG": 1,
+        "read:GGA": 1, "read:RMC": 1, "read:HDT": 1, "read:VTG": 1, "read:ROT": 1,
     }
+    assert log.yaw_rate_t.tolist() == [0.0]
+    assert log.yaw_rate[0] == pytest.approx(-12.0 * math.pi / 180 / 60, rel=1e-15)
     # origin: the first fix; the second fix 3 s later (RMC at 12:00:03)
     np.testing.assert_allclose(log.gnss_t, [0.0, 3.0])
     assert np.allclose(log.gnss[0], 0.0, atol=1e-9)
