@@ -416,3 +416,20 @@ def test_nmea_replay_cli_needs_a_scenario_and_forces(run, tmp_path, capsys):
     assert main(["replay", nm, "--observer", "ekf", "--scenario", "realistic-cybership2",
                  "--zero-force", "--out", str(tmp_path / "a")]) == 0
     assert "skipped duplicate:RMC" in capsys.readouterr().out
+
+
+def test_replay_gains_are_the_recorded_scenarios_or_given(run):
+    from shiptrack.io.scenario import load_scenario
+
+    root, _ = run
+    log = rosbag.read_bag(root / "run.mcap")
+    base = {"controller.type": "pd", "simulation.t_final": 10.0,
+            "simulation.engine": "reference"}
+    # another observer type: its own bandwidth rule, as a scenario with it would give
+    obs, _, _ = replay_observer(log, "passive")
+    assert repr(obs) == repr(load_scenario("realistic-cybership2", {
+        **base, "observer.type": "passive"}).sampled.observer)
+    # gains given on the command line
+    obs, _, _ = replay_observer(log, "ekf", overrides=["observer.bandwidth=[0.3,0.3,0.6]"])
+    assert repr(obs) == repr(load_scenario("realistic-cybership2", {
+        **base, "observer.type": "ekf", "observer.bandwidth": [0.3, 0.3, 0.6]}).sampled.observer)

@@ -135,27 +135,26 @@ def replay_observer(log: MeasurementLog, observer_type: str, *,
     from shiptrack.io.scenario import load_scenario, parse_override, scenario_from_dict
 
     extra = dict(parse_override(o) for o in (overrides or []))
-    extra["observer.type"] = observer_type
     if scenario is not None:
-        base = load_scenario(scenario, {})
-        flat = scenario_keys(dict(base.config))
+        config = dict(load_scenario(scenario, {}).config)
     elif log.scenario is not None:
-        flat = scenario_keys(dict(log.scenario))
+        config = dict(log.scenario)
     else:
         raise ScenarioError("--scenario", f"{log.source} records no scenario; give the one "
                             "that sets the vessel and the observer's gains (a built-in name "
                             "or a .toml file)")
+    flat = scenario_keys(config)
+    if config.get("observer.type") != observer_type:
+        # the recorded observer's resolved gains belong to its type: another type gets
+        # its own from its bandwidth rule (or from --set)
+        for key in ("observer.bandwidth", "observer.k2", "observer.k3", "observer.k4",
+                    "observer.wave_filter"):
+            flat.pop(key, None)
     flat.update(extra)
+    flat["observer.type"] = observer_type
     flat["simulation.loop"] = "sampled"
-    if flat.get("controller.type", "atan") in ("atan",):
+    if flat.get("controller.type", "atan") == "atan":  # output feedback takes no observer
         flat["controller.type"] = "pd"
-    if observer_type != str(flat.get("observer.type")):
-        flat["observer.type"] = observer_type
-    # the observer's own gains are derived from its bandwidth: a switch of type keeps
-    # the recorded bandwidth only when the type is the recorded one
-    recorded = (log.scenario or {}).get("observer.type") if scenario is None else None
-    if recorded is not None and recorded != observer_type and "observer.bandwidth" not in extra:
-        flat.pop("observer.bandwidth", None)
     sc = scenario_from_dict(flat)
     if sc.sampled is None or sc.sampled.observer is None:
         raise ScenarioError("--observer", f"{observer_type!r} builds no observer here")
