@@ -7,22 +7,22 @@ shipped atan controller, with no change to shiptrack.  Blocks are frozen
 parameter objects; all state is explicit, passed in and returned (as in
 Gymnasium's ``step`` or diffrax's solver state), never hidden in the object.
 
-==========================  ===================================================
-role                        shipped implementation
-==========================  ===================================================
-:class:`PlantModel`         :class:`shiptrack.model.plant.Plant`
-:class:`SensorSet`          :class:`shiptrack.world.sensors.SensorSuite`
-:class:`Controller`         :class:`shiptrack.control.sampled.SampledController`
-:class:`Observer`           :class:`shiptrack.control.observers.PassiveObserver`,
-                            ``ExtendedKalmanFilter``, ``HighGainObserver``
-:class:`ActuatorSet`        :class:`shiptrack.world.actuators.Actuators`
-:class:`Allocator`          :class:`shiptrack.control.allocators.QPAllocation`,
-                            ``PseudoInverseAllocation``
-:class:`ThrusterSet`        :class:`shiptrack.world.propulsion.ThrusterDynamics`
-:class:`Surroundings`       :class:`shiptrack.world.environment.Environment`
-:class:`ReferenceTrajectory` :class:`shiptrack.world.reference.Sinusoid`, ``Line``
-:class:`PiecewiseDisturbance` :class:`shiptrack.world.disturbance.RandomHeldForce`
-==========================  ===================================================
+=============================  ===================================================
+role                           shipped implementation
+=============================  ===================================================
+:class:`PlantModel`            :class:`shiptrack.model.plant.Plant`
+:class:`SensorSet`             :class:`shiptrack.world.sensors.SensorSuite`
+:class:`Controller`            :class:`shiptrack.control.sampled.SampledController`
+:class:`Observer`              :class:`shiptrack.control.observers.PassiveObserver`,
+                               ``ExtendedKalmanFilter``, ``HighGainObserver``
+:class:`ActuatorSet`           :class:`shiptrack.world.actuators.Actuators`
+:class:`Allocator`             :class:`shiptrack.control.allocators.QPAllocation`,
+                               ``PseudoInverseAllocation``
+:class:`ThrusterSet`           :class:`shiptrack.world.propulsion.ThrusterDynamics`
+:class:`Surroundings`          :class:`shiptrack.world.environment.Environment`
+:class:`ReferenceTrajectory`   :class:`shiptrack.world.reference.Sinusoid`, ``Line``
+:class:`PiecewiseDisturbance`  :class:`shiptrack.world.disturbance.RandomHeldForce`
+=============================  ===================================================
 
 Signals between blocks, SI units and radians throughout:
 

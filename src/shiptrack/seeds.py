@@ -19,7 +19,7 @@ __all__ = ["derive_seeds", "derive_key_seeds"]
 
 
 def derive_seeds(seed: int, n: int) -> NDArray[np.uint64]:
-    """Seeds of runs ``0 .. n-1`` of a batch, derived from one batch seed.
+    """Seeds of runs ``0`` to ``n - 1`` of a batch, derived from one batch seed.
 
     Run ``i`` gets the first 64-bit word of ``SeedSequence(seed,
     spawn_key=(i,))``, the child that ``SeedSequence(seed).spawn`` would give
@@ -49,7 +49,7 @@ def derive_seeds(seed: int, n: int) -> NDArray[np.uint64]:
 
 
 def derive_key_seeds(seed: int, n: int, keys: Sequence[str]) -> dict[str, NDArray[np.int64]]:
-    """Seeds of runs ``0 .. n-1`` for each named seed key (``"gnss.seed"``, ...).
+    """Seeds of runs ``0`` to ``n - 1`` for each named seed key (``"gnss.seed"``, ...).
 
     Run ``i``'s seed for ``key`` is the first 64-bit word of ``SeedSequence(seed,
     spawn_key=(i, crc32(key)))`` shifted right by one bit, so that it fits a TOML
