@@ -10,8 +10,9 @@ HTML comment on the line just before its fence (the convention of
   line a ``shiptrack`` command that must exit 0;
 * ``<!-- docs-test: quick="CMD" -->``: a long block (the full ``design``, say); ``CMD``,
   its quick form (``shiptrack`` commands joined by ``&&``), runs instead;
-* ``<!-- docs-test: covered-by="tests/FILE.py::TEST" -->``: that test runs the block and
-  checks what it prints; here, only that the test exists and reads the page;
+* ``<!-- docs-test: covered-by="tests/FILE.py::TEST" -->`` (several joined by commas):
+  those tests run the block and check what it prints; here, only that each exists and
+  reads the page or runs the block's subcommands;
 * ``<!-- docs-test: skip reason="..." -->``: not code to run (a listing, a synopsis, the
   set-up of a fresh clone);
 * ``<!-- file: NAME -->``: the block is a file's content, written as ``NAME`` into the
@@ -153,14 +154,14 @@ def test_every_block_of_the_docs_is_run_or_marked():
     for b in ALL:
         if b.action in ("shell", "quick"):
             assert commands(b), f"{b.page}:{b.line}: an empty command block"
-        if b.action == "covered-by":
-            path, _, name = b.value.partition("::")
+        for covering in b.value.split(",") if b.action == "covered-by" else ():
+            path, _, name = covering.strip().partition("::")
             test_file = ROOT / path
-            assert test_file.is_file() and name, f"{b.page}:{b.line}: {b.value} is no test"
+            assert test_file.is_file() and name, f"{b.page}:{b.line}: {covering} is no test"
             source = test_file.read_text()
             funcs = {n.name: n for n in ast.walk(ast.parse(source))
                      if isinstance(n, ast.FunctionDef)}
-            assert name in funcs, f"{b.page}:{b.line}: {b.value} does not exist"
+            assert name in funcs, f"{b.page}:{b.line}: {covering} does not exist"
             # The covering test reads the page, or (a command block) runs each of its
             # subcommands itself.
             body = ast.get_source_segment(source, funcs[name]) or ""
@@ -168,7 +169,7 @@ def test_every_block_of_the_docs_is_run_or_marked():
             runs_them = b.action != "python" and b.lang in SHELL and all(
                 f'"{shlex.split(line, comments=True)[1]}"' in body for line in _lines(b.body))
             assert reads_page or runs_them, (
-                f"{b.page}:{b.line}: {b.value} neither reads {Path(b.page).name} nor runs "
+                f"{b.page}:{b.line}: {covering} neither reads {Path(b.page).name} nor runs "
                 "the block's subcommands")
         if b.action == "file":
             assert "/" not in b.value or b.page.endswith("plugins.md"), b

@@ -43,6 +43,6 @@ if __name__ == "__main__":
     rep = shiptrack.sweep.report(out, metrics=["rms_e"])
     print(rep["markdown"])
     png = next(p for p in rep["files"] if Path(p).suffix == ".png")
-    fig, ax = plt.subplots(figsize=(9, 3.2), layout="constrained")
+    fig, ax = plt.subplots(figsize=(11, 3.9), layout="constrained")
     ax.imshow(mpimg.imread(png))
     ax.set_axis_off()
