@@ -215,3 +215,18 @@ def test_the_pages_blocks_run(page, tmp_path, monkeypatch):
     finally:
         plt.close("all")
     assert ran
+
+
+def test_the_site_index_lists_every_page():
+    """docs/index.md's toctrees hold every page of docs/, the gallery and the API once."""
+    text = (ROOT / "docs" / "index.md").read_text()
+    entries = [line.strip() for block in re.findall(r"```\{toctree\}\n(.*?)```", text, re.S)
+               for line in block.splitlines() if line.strip() and not line.startswith(":")]
+    pages = {p.stem for p in (ROOT / "docs").glob("*.md")} - {"index"}
+    assert len(entries) == len(set(entries))
+    assert set(entries) == pages | {"auto_examples/index", "api/index"}
+    gallery = sorted((ROOT / "examples" / "gallery").glob("plot_*.py"))
+    assert len(gallery) >= 6
+    for example in gallery:  # sphinx-gallery needs a docstring with a title first
+        doc = ast.get_docstring(ast.parse(example.read_text()))
+        assert doc and set(doc.splitlines()[1]) == {"="}, example.name
