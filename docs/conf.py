@@ -42,13 +42,14 @@ exclude_patterns = ["_build", "Thumbs.db", ".DS_Store", "**.ipynb_checkpoints",
                     "auto_examples/*.json", "auto_examples/*.md5"]
 
 # -- MyST: the markdown pages stay as they are --------------------------------------
-myst_enable_extensions = ["colon_fence", "dollarmath"]
+myst_enable_extensions = ["colon_fence"]
 myst_heading_anchors = 4          # the pages link to "#a-heading" anchors
 suppress_warnings = [
     # The pages were written for GitHub's renderer, some with an H2 -> H4 step.
     "myst.header",
-    # The pages link to source files and tests of the repository (../src/..., ../tests/...)
-    # as GitHub shows them; in the site these stay plain links.
+    # One link leaves the site (docs/reproducibility.md -> ../tests/TOLERANCES.md, a
+    # markdown file Sphinx cannot hold); every relative link and anchor of the pages is
+    # checked by tests/test_repo_meta.py instead.
     "myst.xref_missing",
 ]
 
