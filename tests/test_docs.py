@@ -58,6 +58,7 @@ def test_quickstart_examples_run(tmp_path, monkeypatch, capsys):
         fragments = [f.strip() for f in quote.split("...") if f.strip()]
         assert fragments and all(f in out for f in fragments), (quote, out)
     assert (tmp_path / "errors.png").exists()
+    assert (tmp_path / "run.gif").exists()
     settle = namespace["summary"]["settling_time_s"]
     assert settle["x"] == pytest.approx(5.53, abs=0.02)
 

@@ -269,6 +269,27 @@ def _build_parser() -> argparse.ArgumentParser:
                      "(default realistic-monohull)")
     chk.add_argument("--trials", type=int, default=20, help="random inputs (default 20)")
     chk.add_argument("--seed", type=int, default=0, help="seed of the random inputs")
+    ani = command("animate", "animate a run folder as a GIF or MP4",
+                  "A top-down view (north up, east right) of the hull drawn to the vessel's "
+                  "length and beam at its heading, the reference as a ghost hull, the track so "
+                  "far, the applied force (and, with a thruster layout, each thruster's), the "
+                  "mission's waypoints and the time.  Frame i shows t0 + i * speed / fps.  GIF "
+                  "needs only pillow; MP4 needs the animation extra (pip install "
+                  "'shiptrack[animation]').  docs/animation.md.")
+    ani.add_argument("run_dir", metavar="RUN_DIR", type=Path,
+                     help="a run folder written by 'shiptrack run --out'")
+    ani.add_argument("--out", type=Path, required=True,
+                     help="the file to write: .gif (pillow) or .mp4 (the animation extra)")
+    ani.add_argument("--fps", type=float, default=10.0,
+                     help="frames per second of the video (default 10)")
+    ani.add_argument("--speed", type=float, default=10.0,
+                     help="seconds of run per second of video, a real-time factor (default 10)")
+    ani.add_argument("--dpi", type=float, default=100.0,
+                     help="pixels per inch of the 6.4 x 6.4 in frame (default 100: 640 x 640)")
+    ani.add_argument("--length", type=float, default=None, metavar="M",
+                     help="the hull's length, m (default: the vessel's [dimensions])")
+    ani.add_argument("--beam", type=float, default=None, metavar="M",
+                     help="the hull's beam, m (default: the vessel's [dimensions])")
     command("controllers", "list the controller names of 'shiptrack compare'",
             "Each name is a set of scenario overrides; the list gives them, the loops the "
             "name applies to and what it is.")
@@ -405,6 +426,52 @@ def _run_with(args: argparse.Namespace, start: float, scenario, out: Path, worke
     return EXIT_OK if result.success else EXIT_RUN_FAILED
 
 
+def _animate(args: argparse.Namespace) -> int:
+    """``shiptrack animate``: a run folder as GIF or MP4 (exit 2 for a bad folder, an
+    unknown suffix, a bad option or a missing extra)."""
+    from shiptrack.io.schema import ScenarioError
+
+    suffix = args.out.suffix.lower()
+    if suffix not in (".gif", ".mp4"):
+        raise ScenarioError("--out", f"must end in .gif or .mp4, got {str(args.out)!r}")
+    for name in ("fps", "speed", "dpi"):
+        value = getattr(args, name)
+        if not (value > 0 and value < float("inf")):
+            raise ScenarioError(f"--{name}", f"must be a finite number > 0, got {value!r}")
+    if suffix == ".mp4":
+        try:
+            import imageio_ffmpeg  # noqa: F401
+        except ImportError:
+            raise ScenarioError("--out", "writing MP4 needs the 'animation' extra "
+                                "(imageio-ffmpeg, which carries ffmpeg): pip install "
+                                "'shiptrack[animation]'; or write a .gif, which needs only "
+                                "pillow") from None
+    if not args.out.parent.is_dir():
+        raise OSError(2, "--out: no such folder", str(args.out.parent))
+    start = time.perf_counter()
+    from shiptrack.io.run_folder import RunFolderError, animation_data
+
+    try:
+        data = animation_data(args.run_dir, length=args.length, beam=args.beam)
+    except RunFolderError as exc:
+        raise ScenarioError("RUN_DIR", str(exc)) from None
+    except ValueError as exc:
+        raise ScenarioError(str(args.run_dir), str(exc)) from None
+    for note in data.notes:
+        log.info(f"  {note}")
+    from shiptrack.progress import bar
+    from shiptrack.sim.animation import animate, write
+
+    anim = animate(data, fps=args.fps, speed=args.speed)
+    with bar(f"animating {args.out.name}", anim.n_frames, unit="frames") as progress:
+        write(anim, args.out, dpi=args.dpi, progress=progress)
+    span = float(data.t[-1] - data.t[0])
+    log.info(f"wrote {args.out}: {anim.n_frames} frames at {anim.fps:g} fps, "
+             f"{anim.duration:.1f} s of video for {span:.1f} s of run ({anim.speed:g}x real "
+             f"time), in {time.perf_counter() - start:.1f} s")
+    return EXIT_OK
+
+
 def _setup_logging(args: argparse.Namespace) -> None:
     """Messages of the ``shiptrack`` logger to stdout: INFO, WARNING with -q, DEBUG with -v."""
     from shiptrack.progress import set_quiet
@@ -475,6 +542,8 @@ def main(argv: list[str] | None = None) -> int:
             print(rep["markdown"], end="")
             log.info(f"wrote {', '.join(str(p) for p in rep['files'])}")
             return EXIT_OK
+        if args.command == "animate":
+            return _animate(args)
         if args.command == "check-block":
             from shiptrack.blocks import ContractError
             from shiptrack.io.check_block import check_block

@@ -210,6 +210,17 @@ class SampledResult:
         from shiptrack.sim import plotting
         return plotting.plot(self, kind, ax=ax, **options)
 
+    def animate(self, *, fps: float = 10.0, speed: float = 10.0, **options: Any):
+        """A top-down animation of the run: hull, reference ghost, track, forces, time.
+
+        Returns a ``matplotlib.animation.FuncAnimation`` (a notebook shows it
+        inline; ``.write("run.gif")`` or ``.write("run.mp4")`` writes it);
+        ``options`` are those of :func:`shiptrack.sim.animation.animate`.
+        docs/animation.md.
+        """
+        from shiptrack.sim import animation
+        return animation.animate(self, fps=fps, speed=speed, **options)
+
     def rms_error(self, t_from: float = 0.0) -> Array:
         """RMS of the true tracking error over ticks with ``t >= t_from`` (m, m, rad)."""
         m = self.t >= t_from
