@@ -217,6 +217,8 @@ def test_waypoints_of_a_mission_table_are_drawn(mono, tmp_path):
                                      {**result.scenario.config, "mission.waypoints": [[1.0]]})
     plain = A.Animator(A.AnimationData.of(result), _axes())
     assert plain.waypoint_marks is None
+    empty = {**result.scenario.config, "mission.waypoints": []}   # the key's default
+    assert A.AnimationData.from_columns(result.columns(), empty).waypoints is None
 
 
 def _axes():

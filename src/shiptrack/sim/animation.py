@@ -365,11 +365,12 @@ class AnimationData:
         length, beam = _positive("length", length), _positive("beam", beam)
         tau_scale = _scale(config.get("actuators.limit"), tau)
         thrusters = cls._thrusters(columns, record, thruster_names, notes)
-        if waypoints is None and config.get("mission.waypoints") is not None:
-            waypoints = config["mission.waypoints"]
-            wp = parse_waypoints(waypoints)
+        if waypoints is None:
+            stored = config.get("mission.waypoints")  # [] without a mission
+            empty = stored is None or (isinstance(stored, (list, tuple)) and not stored)
+            wp = None if empty else parse_waypoints(stored)
         else:
-            wp = None if waypoints is None else parse_waypoints(waypoints, "waypoints")
+            wp = parse_waypoints(waypoints, "waypoints")
         return cls(t=t, eta=eta, eta_d=eta_d, tau=tau, length=length, beam=beam,
                    tau_scale=tau_scale, title=title, waypoints=wp, notes=tuple(notes),
                    **thrusters)
@@ -508,7 +509,7 @@ class Animator:
                   Line2D([], [], color="tab:purple", lw=2, label="yaw moment")]
         if self.thruster_arrows is not None:
             arrows.append(Line2D([], [], color="tab:cyan", lw=2, label="thrusters"))
-        self.ax.legend(handles=handles + arrows, loc="upper right", fontsize=7, framealpha=0.8)
+        self.ax.legend(handles=handles + arrows, loc="best", fontsize=7, framealpha=0.8)
 
     @property
     def n_frames(self) -> int:
