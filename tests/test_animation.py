@@ -326,3 +326,11 @@ def test_cli_exit_codes(mono, tmp_path, capsys):
     (incomplete / "timeseries.nc").write_bytes((Path(folder) / "timeseries.nc").read_bytes())
     with pytest.raises(RunFolderError, match="incomplete"):
         read_run(incomplete)
+
+
+def test_cli_draws_a_progress_bar_of_frames(mono, tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("SHIPTRACK_PROGRESS", "always")
+    _, folder = mono
+    assert main(["animate", str(folder), "--out", str(tmp_path / "p.gif"), "--speed", "6"]) == 0
+    err = capsys.readouterr().err
+    assert "animating p.gif" in err and "frames" in err
