@@ -4,8 +4,9 @@ Every expected value is computed here from the run's signals and the vessel's
 file (length, beam, thruster positions and coefficients read with tomllib),
 with the rotation written out: a body point ``(a, b)`` (forward, starboard) of
 a ship at ``(x, y, psi)`` lies at north ``x + a cos psi - b sin psi``, east
-``y + a sin psi + b cos psi`` (Fossen 2021, eq. 2.55), drawn at ``(east,
-north)``.  Short runs on the readable engines (no numba compile), few frames.
+``y + a sin psi + b cos psi`` (the position block of the paper's ``J(psi)``,
+eq (1)), drawn at ``(east, north)``.  Short runs on the readable engines (no
+numba compile), few frames.
 """
 
 from __future__ import annotations

@@ -11,8 +11,9 @@ heading ``psi`` from north towards east, so a positive ``psi`` turns the bow
 clockwise on the map).  A body-frame point ``p_b = [x_b, y_b]`` (``x_b``
 forward, ``y_b`` starboard, from the origin ``CO`` the pose ``eta = [x, y,
 psi]`` refers to) is drawn at ``[x, y] + R(psi) p_b`` with
-``R(psi) = [[cos psi, -sin psi], [sin psi, cos psi]]`` (Fossen 2021, eq. 2.55,
-its 2-D part).
+``R(psi) = [[cos psi, -sin psi], [sin psi, cos psi]]``, the position block of
+the paper's kinematic matrix ``J(psi)`` of eq (1)
+(:func:`shiptrack.model.dynamics.rotation`).
 
 Each frame shows
 
@@ -105,8 +106,9 @@ class MissingExtra(ImportError):
 def body_to_plot(eta: Sequence[float], points: Any) -> Array:
     """Body-frame points ``[x_b, y_b]`` (m) as plot coordinates ``[east, north]`` (m).
 
-    ``[x, y] + R(psi) p_b`` (Fossen 2021, eq. 2.55, 2-D), then swapped to
-    ``(y, x)``: the plot's horizontal axis is east, its vertical axis north.
+    ``[x, y] + R(psi) p_b`` (``R`` the position block of ``J(psi)`` of eq (1)),
+    then swapped to ``(y, x)``: the plot's horizontal axis is east, its vertical
+    axis north.
     """
     x, y, psi = (float(v) for v in eta[:3])
     p = np.asarray(points, dtype=float).reshape(-1, 2)
