@@ -1,14 +1,18 @@
-"""Reading back a run folder written by ``shiptrack run`` (:func:`shiptrack.io.output.write_run`).
+"""Reading a run folder of ``shiptrack run`` back: its signals, scenario keys and summary.
 
-The folder's ``timeseries.nc`` holds every column at full float64 precision with
-its units (``timeseries.csv`` rounds to 12 digits), the scenario's resolved keys
-(the ``scenario`` attribute, JSON) and the provenance; ``summary.json`` is
-written last, so a folder without it holds an interrupted run and is refused.
+A run folder (:mod:`shiptrack.io.output`) holds ``timeseries.nc`` (every
+signal, with units, and the run's resolved scenario keys as the JSON attribute
+``scenario``), ``timeseries.csv`` and ``summary.json`` (written last: a folder
+without it holds an interrupted run).  :func:`read_run` reads the NetCDF file
+and the summary; :func:`animation_data` turns them into what
+:mod:`shiptrack.sim.animation` draws (the vessel, its hull and its thruster
+layout found again from the keys ``vessel.file`` / ``vessel.preset``).
 """
 
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,30 +22,58 @@ import numpy as np
 from shiptrack.io.output import SUMMARY
 from shiptrack.io.schema import ScenarioError
 
-__all__ = ["RunFolder", "read_run", "scenario_keys"]
+__all__ = ["RunFolder", "RunFolderError", "read_run", "animation_data", "scenario_keys",
+           "TIMESERIES"]
+
+#: The file of a run folder that holds the signals and the scenario keys.
+TIMESERIES = "timeseries.nc"
+
+
+class RunFolderError(ScenarioError):
+    """A folder is not a complete run folder of ``shiptrack run``; the message says why.
+
+    A :class:`~shiptrack.io.schema.ScenarioError` of the argument ``RUN_DIR`` (exit 2).
+    """
+
+    def __init__(self, problem: str) -> None:
+        super().__init__("RUN_DIR", problem)
 
 
 @dataclass(frozen=True)
 class RunFolder:
-    """The signals of one run folder.
+    """A run read back from its folder.
 
     Attributes
     ----------
     path : Path
-    columns : dict of str to ndarray (n,)
-        Every column of ``timeseries.nc`` (``t`` first), SI units and radians.
+    columns : dict of str to ndarray
+        Every signal of ``timeseries.nc`` (names and units of
+        :data:`shiptrack.sim.signals.SIGNALS`), ``t`` included; NaN where the
+        file has its fill value (NaN, :func:`shiptrack.sim.labelled.write_netcdf`).
+    config : dict
+        The run's resolved scenario keys (``vessel.preset``, ``actuators.limit``, ...).
+    summary : dict
+        ``summary.json``.
+    name : str
+        The scenario's name (``meta.name``), or the folder's.
     units : dict of str to str
-    scenario : dict or None
-        The scenario's resolved keys (``{"section.key": value}``), when recorded.
+        The unit of every column.
     attrs : dict
         The NetCDF global attributes (status, engine, provenance, ...).
     """
 
     path: Path
     columns: dict[str, np.ndarray]
-    units: dict[str, str]
-    scenario: dict[str, Any] | None
+    config: dict[str, Any] = field(default_factory=dict)
+    summary: dict[str, Any] = field(default_factory=dict)
+    name: str = ""
+    units: dict[str, str] = field(default_factory=dict)
     attrs: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def scenario(self) -> dict[str, Any] | None:
+        """The scenario's resolved keys (``{"section.key": value}``), or None when not recorded."""
+        return self.config or None
 
     def block(self, *names: str) -> np.ndarray | None:
         """The named columns stacked (n, k), or None when one is missing."""
@@ -49,44 +81,74 @@ class RunFolder:
             return None
         return np.column_stack([self.columns[n] for n in names])
 
+    @property
+    def thruster_names(self) -> list[str] | None:
+        """The layout's thruster names in the run's order (``summary.json``), or None."""
+        names = (self.summary.get("solver") or {}).get("thrusters")
+        return list(names) if isinstance(names, list) else None
 
-def read_run(path: str | Path) -> RunFolder:
-    """Read a run folder.
+
+def read_run(path: str | os.PathLike[str]) -> RunFolder:
+    """Read the run folder ``path`` (``shiptrack run --out``).
 
     Raises
     ------
-    ScenarioError
-        Naming the folder: not a folder, no ``summary.json`` (an interrupted run),
-        no readable ``timeseries.nc``.
+    RunFolderError
+        When ``path`` is not a folder, has no ``timeseries.nc`` or no
+        ``summary.json`` (an interrupted run), or either is unreadable.
     """
     path = Path(path)
     if not path.is_dir():
-        raise ScenarioError("RUN_DIR", f"{path} is not a run folder (write one with "
-                            "'shiptrack run SCENARIO --out DIR')")
-    if not (path / SUMMARY).is_file():
-        raise ScenarioError("RUN_DIR", f"{path} has no {SUMMARY}: not a complete run "
-                            "(interrupted, or not written by 'shiptrack run')")
-    nc_path = path / "timeseries.nc"
+        raise RunFolderError(f"{path} is not a folder (give the --out folder of 'shiptrack run')")
+    nc_path, summary_path = path / TIMESERIES, path / SUMMARY
+    if not nc_path.is_file():
+        raise RunFolderError(f"{path} is not a run folder: it has no {TIMESERIES} (written by "
+                             "'shiptrack run')")
+    if not summary_path.is_file():
+        raise RunFolderError(f"{path} holds an incomplete run: it has no {SUMMARY} (the run "
+                             "was interrupted or is still being written)")
+    try:
+        summary = json.loads(summary_path.read_text())
+    except (OSError, ValueError) as exc:
+        raise RunFolderError(f"{summary_path} cannot be read: {exc}") from None
     import netCDF4
 
     try:
         with netCDF4.Dataset(nc_path, "r") as nc:
-            columns = {name: np.asarray(var[:].filled(np.nan) if np.ma.isMaskedArray(var[:])
-                                        else var[:], dtype=float)
-                       for name, var in nc.variables.items()}
-            units = {name: str(getattr(var, "units", "")) for name, var in nc.variables.items()}
+            nc.set_auto_mask(False)
+            columns = {name: np.array(var[:], dtype=float) for name, var in nc.variables.items()
+                       if var.dimensions == ("t",)}
+            units = {name: str(getattr(nc.variables[name], "units", "")) for name in columns}
             attrs = {k: nc.getncattr(k) for k in nc.ncattrs()}
     except (OSError, RuntimeError) as exc:
-        raise ScenarioError("RUN_DIR", f"{nc_path}: not a readable NetCDF file ({exc})") from None
+        raise RunFolderError(f"{nc_path} cannot be read: {exc}") from None
+    try:
+        config = json.loads(attrs.get("scenario", "{}"))
+    except ValueError as exc:
+        raise RunFolderError(f"{nc_path}: its 'scenario' attribute is not JSON: {exc}") from None
     if "t" not in columns:
-        raise ScenarioError("RUN_DIR", f"{nc_path}: has no time coordinate 't'")
-    scenario = None
-    if isinstance(attrs.get("scenario"), str):
-        try:
-            scenario = json.loads(attrs["scenario"])
-        except ValueError:
-            scenario = None
-    return RunFolder(path=path, columns=columns, units=units, scenario=scenario, attrs=attrs)
+        raise RunFolderError(f"{nc_path} has no time variable 't': not a shiptrack run")
+    name = str(config.get("meta.name") or path.resolve().name)
+    return RunFolder(path=path, columns=columns, config=dict(config), summary=summary,
+                     name=name, units=units, attrs=attrs)
+
+
+def animation_data(run: RunFolder | str | os.PathLike[str], **options: Any):
+    """The :class:`~shiptrack.sim.animation.AnimationData` of a run folder.
+
+    ``options``: ``length``, ``beam``, ``waypoints`` of
+    :meth:`~shiptrack.sim.animation.AnimationData.from_columns`.
+    """
+    from shiptrack.sim.animation import AnimationData
+
+    run = run if isinstance(run, RunFolder) else read_run(run)
+    vessel = run.config.get("vessel.name") or ""
+    title = f"{run.name}, {vessel}" if vessel else run.name
+    status = run.summary.get("status")
+    if status not in (None, "ok"):
+        title += f" [{status}]"
+    return AnimationData.from_columns(run.columns, run.config,
+                                      thruster_names=run.thruster_names, title=title, **options)
 
 
 def scenario_keys(config: dict[str, Any]) -> dict[str, Any]:
