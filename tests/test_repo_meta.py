@@ -28,6 +28,10 @@ def _slug(heading: str) -> str:
     return re.sub(r"[^\w\- ]", "", text).replace(" ", "-")
 
 
+#: Targets the Sphinx build generates (docs/conf.py): absent from a clean clone.
+_GENERATED = ("auto_examples/",)
+
+
 def _anchors(path: Path) -> set[str]:
     text = re.sub(r"```.*?```", "", path.read_text(), flags=re.S)
     return {_slug(m) for m in re.findall(r"^#{1,6}\s+(.+?)\s*#*\s*$", text, flags=re.M)}
@@ -43,6 +47,8 @@ def test_every_relative_link_resolves_inside_the_repo(page):
         if target.startswith(_EXTERNAL):
             continue
         file_part, _, anchor = target.partition("#")
+        if file_part.startswith(_GENERATED):
+            continue   # written by the site's build (sphinx-gallery), which fails on a bad link
         dest = (page.parent / file_part).resolve() if file_part else page
         assert dest.is_relative_to(ROOT), f"{page.name}: {target} points outside the repo"
         assert dest.exists(), f"{page.name}: {target} does not exist"

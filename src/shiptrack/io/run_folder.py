@@ -102,7 +102,8 @@ def read_run(path: str | os.PathLike[str]) -> RunFolder:
         raise RunFolderError(f"{path} is not a folder (give the --out folder of 'shiptrack run')")
     nc_path, summary_path = path / TIMESERIES, path / SUMMARY
     if not nc_path.is_file():
-        raise RunFolderError(f"{path} is not a run folder: it has no {TIMESERIES} (written by "
+        missing = TIMESERIES if summary_path.is_file() else f"{TIMESERIES} or {SUMMARY}"
+        raise RunFolderError(f"{path} is not a run folder: it has no {missing} (written by "
                              "'shiptrack run')")
     if not summary_path.is_file():
         raise RunFolderError(f"{path} holds an incomplete run: it has no {SUMMARY} (the run "
