@@ -21,7 +21,8 @@ from shiptrack.sim.continuous import SimulationOptions, simulate_reference
 from shiptrack.world import vessel_library as lib
 from shiptrack.world.reference import Sinusoid
 
-NAMES = ["cybership2", "monohull-32m", "monohull-32m-ocr", "pettersen-nijmeijer-model-ship",
+NAMES = ["cybership2", "cybership2-layout", "monohull-32m", "monohull-32m-ocr", "osv", "otter",
+         "pettersen-nijmeijer-model-ship",
          "supply-vessel", "supply-vessel-azimuth", "supply-vessel-dp"]
 
 
@@ -37,8 +38,11 @@ def test_every_vessel_has_citation_units_and_a_valid_model(name):
     assert r.name == name
     assert len(r.citation) > 40 and r.title
     assert {"M", "D"} <= set(r.units)
-    # per-axis [thrust] limits, or those a fully actuated [[thrusters]] layout stands for
-    assert r.hull is not None and r.wind is not None and r.actuators is not None
+    # per-axis [thrust] limits, or those a fully actuated [[thrusters]] layout stands for;
+    # an underactuated layout (the Otter's) has no per-axis model (layout_thrust: None)
+    assert r.hull is not None and r.wind is not None
+    underactuated = r.layout is not None and r.layout.underactuated
+    assert (r.actuators is None) == underactuated
     v = r.vessel()
     assert np.all(np.linalg.eigvalsh(v.M) > 0)
     assert r.plant().M.shape == (3, 3)

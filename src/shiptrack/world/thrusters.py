@@ -511,6 +511,15 @@ THRUSTER_KEYS: dict[str, tuple[str, ...]] = {
                          "lift_slope", "drag_coefficient", "rudder_time_constant"),
 }
 _REQUIRED = ("type", "name", "l_x", "l_y", "kt_forward", "max_rpm")
+#: Sign limits of the keys, checked in the file's units before any conversion.
+_LIMITS = (("kt_forward", "> 0"), ("kt_reverse", ">= 0"), ("kq_forward", ">= 0"),
+           ("kq_reverse", ">= 0"), ("max_rpm", "> 0"),
+           ("min_rpm", ">= 0 (the reverse limit as a positive number)"), ("shaft_accel", "> 0"),
+           ("time_constant", ">= 0"), ("thrust_rate", "> 0 (omit it for no limit)"),
+           ("angle_rate", ">= 0 (0: a fixed azimuth)"), ("angle_time_constant", ">= 0"),
+           ("rudder_max", "> 0"), ("rudder_rate", "> 0"), ("rudder_area", "> 0"),
+           ("propeller_diameter", "> 0"), ("lift_slope", "> 0"), ("drag_coefficient", ">= 0"),
+           ("rudder_time_constant", ">= 0"))
 _CLASSES = {"main": MainPropeller, "tunnel": TunnelThruster, "azimuth": AzimuthThruster,
             "rudder": RudderPropeller}
 
@@ -543,11 +552,15 @@ def _one(table: Any, i: int) -> Thruster:
     name = table["name"]
     if not isinstance(name, str) or not name.strip():
         raise LayoutError(f"{prefix}.name must be a non-empty string, got {name!r}")
-    for key, low in (("max_rpm", "> 0"), ("min_rpm", ">= 0 (the reverse limit as a positive "
-                                           "number)"), ("shaft_accel", "> 0")):
+    for key in table:
+        if key not in ("type", "name"):
+            v = _num(table, key, prefix)
+            if not math.isfinite(v):
+                raise LayoutError(f"{prefix}.{key} must be a finite number, got {v!r}")
+    for key, low in _LIMITS:
         if key in table:
             v = _num(table, key, prefix)
-            if not (v > 0 or (key == "min_rpm" and v == 0)) or math.isnan(v):
+            if not (v > 0 or (low.startswith(">=") and v == 0)):
                 raise LayoutError(f"{prefix}.{key} must be a number {low}, got {v!r}")
     kt_f = _num(table, "kt_forward", prefix)
     kq_f = table.get("kq_forward")
