@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from shiptrack.sim import labelled, metrics
+from shiptrack.sim import labelled, metrics, thruster_metrics
 from shiptrack.sim.metrics import settling_time
 from shiptrack.sim.result import SimulationResult
 
@@ -90,6 +90,10 @@ def summarize(result: SimulationResult) -> dict[str, Any]:
             "solver": {k: _plain(v) for k, v in result.stats.items()},
         }
     out["metrics"] = scores
+    per = thruster_metrics.per_thruster(result)
+    if per is not None:   # a run with a thruster layout: one record per thruster
+        out["thrusters"] = {"units": dict(thruster_metrics.THRUSTER_METRIC_UNITS),
+                            "per_thruster": per}
     out["loop"] = labelled.loop_of(result)
     out["engine"] = labelled.engine_label(result)
     out["units"] = dict(result.units)

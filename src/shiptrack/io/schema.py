@@ -247,6 +247,7 @@ TUNING_CHOICES = ("scenario", "bandwidth", "tuned")
 VESSEL_NAMES = (
     "monohull-32m", "monohull-32m-ocr", "cybership2", "pettersen-nijmeijer-model-ship",
     "supply-vessel", "supply-vessel-dp", "supply-vessel-azimuth",
+    "osv", "cybership2-layout", "otter",
 )
 
 

@@ -42,6 +42,7 @@ SimulationResult = Any
 
 __all__ = [
     "write_figures", "FIGURES", "plot", "plot_errors", "plot_track", "plot_controls", "KINDS",
+    "ThrusterTraces",
     "PlotData", "PLOTTED", "OPTIONS", "AXES", "HEADING_UNITS", "HEADING_AXIS", "engineering_prefix",
 ]
 
@@ -80,7 +81,9 @@ AXES: dict[str, tuple[int, ...]] = {"errors": (1, 2), "track": (1,), "controls":
 _AXES_WORDS = {
     "errors": "one Axes (the linear panel) or a sequence of two (linear, then log |error|)",
     "track": "one Axes",
-    "controls": "a sequence of three Axes (tau_u, tau_v, tau_r)",
+    "controls": "a sequence of three Axes (tau_u, tau_v, tau_r), or for a run with a "
+                "thruster layout three plus one per thruster plus one for the azimuth angles "
+                "(PlotData.thrusters.panels)",
 }
 
 
@@ -112,6 +115,7 @@ class PlotData:
     tau_command: np.ndarray | None = None
     settle_band: np.ndarray | None = None
     tau_limit: np.ndarray | None = None
+    thrusters: ThrusterTraces | None = None
 
     @classmethod
     def of(cls, result: SimulationResult | PlotData) -> PlotData:
@@ -121,7 +125,71 @@ class PlotData:
         arrays = {k: getattr(result, k, None) for k in PLOTTED}
         return cls(**{k: np.asarray(v) for k, v in arrays.items() if v is not None},
                    title=_title(result), settle_band=_settle_band(result),
-                   tau_limit=_tau_limit(result))
+                   tau_limit=_tau_limit(result), thrusters=ThrusterTraces.of(result))
+
+
+@dataclass(frozen=True)
+class ThrusterTraces:
+    """Each thruster's signals and limits, for the controls figure of a run with a layout.
+
+    Attributes
+    ----------
+    names, kinds : tuple of str
+        In the layout's order; ``kinds`` from ``"main"``, ``"tunnel"``, ``"azimuth"``,
+        ``"rudder"``.
+    thrust, thrust_command : numpy.ndarray (n, r)
+        Delivered thrust at each tick and the allocator's command, N.
+    thrust_min, thrust_max : numpy.ndarray (r,)
+        The thrust limits ``-K_T,r n_min^2`` and ``K_T,f n_max^2``, N.
+    angle, angle_command : numpy.ndarray (n, r)
+        Angle at each tick and its command, rad (drawn for azimuths only).
+    angle_min, angle_max : numpy.ndarray (r,)
+        An azimuth's angle range, rad (``-inf``/``inf``: free rotation).
+    """
+
+    names: tuple[str, ...]
+    kinds: tuple[str, ...]
+    thrust: np.ndarray
+    thrust_command: np.ndarray
+    thrust_min: np.ndarray
+    thrust_max: np.ndarray
+    angle: np.ndarray
+    angle_command: np.ndarray
+    angle_min: np.ndarray
+    angle_max: np.ndarray
+
+    @property
+    def azimuths(self) -> tuple[int, ...]:
+        """Indices of the azimuth thrusters."""
+        return tuple(i for i, k in enumerate(self.kinds) if k == "azimuth")
+
+    @property
+    def panels(self) -> int:
+        """Axes the thruster part of the controls figure needs: one per thruster, plus
+        one for the azimuth angles when there are azimuths."""
+        return len(self.names) + (1 if self.azimuths else 0)
+
+    @classmethod
+    def of(cls, result: Any) -> ThrusterTraces | None:
+        """The traces of a run with a layout (its scenario's), else ``None``."""
+        thr = getattr(result, "thrusters", None) or {}
+        layout = getattr(getattr(getattr(getattr(result, "scenario", None), "sampled", None),
+                                 "thrusters", None), "layout", None)
+        if not thr or layout is None:
+            return None
+        units = layout.thrusters
+        inf = np.inf
+        return cls(
+            names=tuple(t.name for t in units), kinds=tuple(t.kind for t in units),
+            thrust=np.asarray(thr["thrust"], float),
+            thrust_command=np.asarray(thr["thrust_cmd"], float),
+            thrust_min=np.array([t.shaft.thrust_min for t in units]),
+            thrust_max=np.array([t.shaft.thrust_max for t in units]),
+            angle=np.asarray(thr["angle"], float),
+            angle_command=np.asarray(thr["angle_cmd"], float),
+            angle_min=np.array([getattr(t, "angle_min", -inf) for t in units], dtype=float),
+            angle_max=np.array([getattr(t, "angle_max", inf) for t in units], dtype=float),
+        )
 
 
 def _tau_limit(result: SimulationResult) -> np.ndarray | None:
@@ -289,7 +357,7 @@ def _draw_controls(data: PlotData, axes: Sequence[Axes]) -> None:
     commanded = data.tau_command
     limits = np.full(3, np.inf) if data.tau_limit is None else np.asarray(data.tau_limit, float)
     # Every sample: the command peaks in the first samples, and striding would hide them.
-    for j, ax in enumerate(axes):
+    for j, ax in enumerate(axes[:3]):
         columns = [data.tau[:, j]] if commanded is None else [data.tau[:, j], commanded[:, j]]
         factor, prefix = engineering_prefix(np.concatenate(columns))
         name, unit = names[j]
@@ -309,10 +377,49 @@ def _draw_controls(data: PlotData, axes: Sequence[Axes]) -> None:
         ax.grid(alpha=0.3)
         if np.isfinite(limits[j]) and limits[j] > 0:
             ax.legend(loc="upper right", fontsize=8)
-    axes[-1].set_xlabel("time (s)")
+    axes[2].set_xlabel("time (s)")
     if commanded is not None and axes[0].get_legend() is None:
         axes[0].legend(loc="upper right")
     axes[0].set_title(data.title, fontsize=9)
+    if data.thrusters is not None and len(axes) > 3:
+        _draw_thrusters(data.t, data.thrusters, axes[3:])
+
+
+def _draw_thrusters(t: np.ndarray, tr: ThrusterTraces, axes: Sequence[Axes]) -> None:
+    """Each thruster's thrust against its limits, then the azimuths' angles against theirs.
+
+    One Axes per thruster: the allocator's command (dashed grey) and the delivered
+    thrust (black), in N/kN/MN, with the thrust limits ``thrust_max`` and ``thrust_min``
+    as dash-dot red lines (gid ``"thruster-limit"``); then, with azimuths, one Axes of
+    their angles in degrees (solid: the angle; dashed: its command), with a limited
+    range's ends as dash-dot lines (gid ``"angle-limit"``).
+    """
+    for k, ax in enumerate(axes[:len(tr.names)]):
+        lo, hi = tr.thrust_min[k], tr.thrust_max[k]
+        factor, prefix = engineering_prefix(np.array([lo, hi]))
+        ax.plot(t, tr.thrust_command[:, k] / factor, "--", color="0.5", label="commanded")
+        ax.plot(t, tr.thrust[:, k] / factor, color="k", label="delivered")
+        for value in (hi, lo):
+            if value != 0.0:
+                ax.axhline(value / factor, color="tab:red", ls="-.", lw=1.0, zorder=1.5,
+                           gid="thruster-limit")
+        ax.set_ylabel(f"{label(tr.names[k])} ({prefix}N)", fontsize=8)
+        ax.grid(alpha=0.3)
+    if tr.azimuths:
+        ax = axes[len(tr.names)]
+        for k in tr.azimuths:
+            (line,) = ax.plot(t, np.degrees(tr.angle[:, k]), label=label(tr.names[k]))
+            ax.plot(t, np.degrees(tr.angle_command[:, k]), "--", color=line.get_color(), lw=0.8)
+            for value in (tr.angle_min[k], tr.angle_max[k]):
+                if np.isfinite(value):
+                    ax.axhline(np.degrees(value), color=line.get_color(), ls="-.", lw=1.0,
+                               gid="angle-limit")
+        ax.set_ylabel("azimuth angle (deg)", fontsize=8)
+        ax.legend(loc="upper right", fontsize=7)
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="upper right", fontsize=7)
+    axes[0].set_title("thrusters against their limits", fontsize=9)
+    axes[-1].set_xlabel("time (s)")
 
 
 # --- new figures with fixed margins -------------------------------------------------
@@ -328,9 +435,20 @@ def _layout_track(fig: Figure) -> list[Axes]:
     return [fig.subplots()]
 
 
-def _layout_controls(fig: Figure) -> list[Axes]:
-    fig.subplots_adjust(left=0.12, right=0.97, bottom=0.09, top=0.94, hspace=0.12)
-    return list(fig.subplots(3, 1, sharex=True))
+def _layout_controls(fig: Figure, data: PlotData | None = None) -> list[Axes]:
+    panels = 0 if data is None or data.thrusters is None else data.thrusters.panels
+    if not panels:
+        fig.subplots_adjust(left=0.12, right=0.97, bottom=0.09, top=0.94, hspace=0.12)
+        return list(fig.subplots(3, 1, sharex=True))
+    # a layout: the forces on the left, each thruster (and the azimuth angles) on the right
+    fig.set_size_inches(14, max(6.0, 1.3 * panels))
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.07, top=0.95, wspace=0.25)
+    grid = fig.add_gridspec(3 * panels, 2)
+    tau = [fig.add_subplot(grid[j * panels:(j + 1) * panels, 0]) for j in range(3)]
+    for ax in tau[1:]:
+        ax.sharex(tau[0])
+    thr = [fig.add_subplot(grid[3 * k:3 * (k + 1), 1], sharex=tau[0]) for k in range(panels)]
+    return tau + thr
 
 
 _DRAW: dict[str, Callable[..., None]] = {
@@ -362,7 +480,7 @@ def _options(kind: str, options: dict[str, Any]) -> dict[str, Any]:
     return merged
 
 
-def _given_axes(kind: str, ax: Any) -> list[Axes]:
+def _given_axes(kind: str, ax: Any, data: PlotData | None = None) -> list[Axes]:
     """``ax`` as a list of Axes, checked against :data:`AXES`."""
     from matplotlib.axes import Axes
 
@@ -379,7 +497,10 @@ def _given_axes(kind: str, ax: Any) -> list[Axes]:
     bad = [type(a).__name__ for a in axes if not isinstance(a, Axes)]
     if bad:
         raise ValueError(f"ax for kind {kind!r} must hold matplotlib Axes only, got {bad}")
-    if len(axes) not in AXES[kind]:
+    sizes = AXES[kind]
+    if kind == "controls" and data is not None and data.thrusters is not None:
+        sizes = (3, 3 + data.thrusters.panels)   # the forces, or with each thruster
+    if len(axes) not in sizes:
         raise ValueError(
             f"ax for kind {kind!r} must be {_AXES_WORDS[kind]}, got {len(axes)} Axes"
         )
@@ -404,7 +525,8 @@ def _new_figure(kind: str, data: PlotData, *, pyplot: bool, **options: Any) -> F
         from matplotlib.figure import Figure
 
         fig = Figure(figsize=figsize)
-    _DRAW[kind](data, layout(fig), **options)
+    axes = layout(fig, data) if kind == "controls" else layout(fig)
+    _DRAW[kind](data, axes, **options)
     return fig
 
 
@@ -424,7 +546,9 @@ def plot(result: SimulationResult | PlotData, kind: str = "errors", *, ax: Any =
         and ``|error|`` on a log scale, with the scenario's settling bands.
         ``"track"``: x-y track against the reference.  ``"controls"``: forces and
         moment against time (commanded and applied for sampled-data runs), each
-        axis in N, kN or MN (N m, kN m or MN m) chosen from its data.
+        axis in N, kN or MN (N m, kN m or MN m) chosen from its data; a new figure
+        of a run with a thruster layout adds a column with each thruster's thrust
+        against its limits and the azimuth angles against their range.
     ax : matplotlib Axes or sequence of Axes, optional
         Draw into these instead of a new figure.  What each kind needs (a
         numpy array of Axes, as ``plt.subplots`` returns, is flattened):
@@ -432,7 +556,10 @@ def plot(result: SimulationResult | PlotData, kind: str = "errors", *, ax: Any =
         * ``"errors"``: one Axes (the linear panel only) or two (linear, then
           ``|error|``; the second is set to a log scale);
         * ``"track"``: one Axes (its aspect is set to equal);
-        * ``"controls"``: three Axes (``tau_u``, ``tau_v``, ``tau_r``).
+        * ``"controls"``: three Axes (``tau_u``, ``tau_v``, ``tau_r``); for a run
+          with a thruster layout, three or ``3 + PlotData.of(result).thrusters.panels``
+          (then also one per thruster, its thrust against its limits, and one of
+          the azimuth angles against their range: :class:`ThrusterTraces`).
     heading_unit : {"rad", "deg"}, default "rad"
         ``"errors"`` only: the unit of the heading error (and its band).
     band : bool, default True
@@ -462,7 +589,7 @@ def plot(result: SimulationResult | PlotData, kind: str = "errors", *, ax: Any =
     data = PlotData.of(result)
     if ax is None:
         return _new_figure(kind, data, pyplot=True, **opts)
-    axes = _given_axes(kind, ax)
+    axes = _given_axes(kind, ax, data)
     _DRAW[kind](data, axes, **opts)
     return _figure_of(axes[0])
 

@@ -41,7 +41,8 @@ from numpy.typing import NDArray
 __all__ = [
     "LayoutError", "Shaft", "MainPropeller", "TunnelThruster", "AzimuthThruster",
     "RudderPropeller", "ThrusterLayout", "lag_rate_step", "lag_rate", "per_rpm2",
-    "configuration_column", "configuration_matrix", "force_budget", "parse_layout",
+    "configuration_column", "configuration_matrix", "force_budget", "force_rate_budget",
+    "parse_layout",
     "supply_vessel_layout", "THRUSTER_KEYS",
 ]
 
@@ -496,6 +497,29 @@ def force_budget(layout: ThrusterLayout) -> tuple[Array, Array]:
             lo[j] += a
             hi[j] += b
     return lo, hi
+
+
+def force_rate_budget(layout: ThrusterLayout) -> Array:
+    """Per-axis rate of the attainable force the thrust-rate limits allow, N/s, N/s, N m/s.
+
+    ``R_j = sum_i max_alpha |B_ji(alpha)| fdot_i`` over each thruster's angle range
+    (``fdot_i``: its ``thrust_rate``): the fastest the allocated force can change
+    on axis ``j`` when every thruster slews its thrust at its limit (angles held;
+    the attainable set's extent, as :func:`force_budget`, for thrust rates).
+    ``inf`` on an axis that a thruster without a rate limit drives.
+    """
+    out = np.zeros(3)
+    for t in layout.thrusters:
+        rate = t.thrust_rate
+        for j in range(3):
+            if isinstance(t, AzimuthThruster):
+                lo, hi = _azimuth_extent(t, j, -1.0, 1.0)
+                reach = max(-lo, hi)
+            else:
+                reach = abs(t.column(0.0)[j])
+            if reach > 1e-12:
+                out[j] += reach * rate
+    return out
 
 
 # --------------------------------------------------------------------------- parser

@@ -52,7 +52,13 @@ from shiptrack.model.plant import Plant
 from shiptrack.model.vessel import Vessel
 from shiptrack.world.actuators import Actuators
 from shiptrack.world.environment import HullBox, WindCoefficients
-from shiptrack.world.thrusters import LayoutError, ThrusterLayout, force_budget, parse_layout
+from shiptrack.world.thrusters import (
+    LayoutError,
+    ThrusterLayout,
+    force_budget,
+    force_rate_budget,
+    parse_layout,
+)
 
 __all__ = [
     "VesselRecord", "available", "load", "load_file", "FORMS", "FILE_SECTIONS", "LibraryError",
@@ -252,15 +258,18 @@ def layout_thrust(layout: ThrusterLayout) -> Actuators | None:
     """The per-axis thrusters a layout stands for, for the tuning rules (docs/thrusters.md).
 
     ``limit``: the symmetric force budget ``min(-tau_min, tau_max)`` per axis
-    (:func:`~shiptrack.world.thrusters.force_budget`); no rate limit;
-    ``time_constant``: the slowest shaft's, on every axis.  None for a layout
+    (:func:`~shiptrack.world.thrusters.force_budget`); ``rate_limit``: the
+    per-axis rate the thrust-rate limits allow
+    (:func:`~shiptrack.world.thrusters.force_rate_budget`; ``inf`` where a thruster
+    without ``thrust_rate`` drives the axis); ``time_constant``: the slowest
+    shaft's, on every axis.  None for a layout
     with no authority both ways on some axis (an underactuated one): no per-axis
     model stands for it.
     """
     lo, hi = force_budget(layout)
     if not np.all(np.minimum(-lo, hi) > 0):
         return None
-    return Actuators(limit=np.minimum(-lo, hi), rate_limit=math.inf,
+    return Actuators(limit=np.minimum(-lo, hi), rate_limit=force_rate_budget(layout),
                      time_constant=max(t.shaft.time_constant for t in layout.thrusters))
 
 
