@@ -323,3 +323,29 @@ def test_a_run_without_a_layout_has_no_thruster_panels():
     r = shiptrack.simulate(sc)
     assert plotting.PlotData.of(r).thrusters is None
     assert thruster_metrics.per_thruster(r) is None
+
+
+# --------------------------------------------------------------------------- compare, tune
+def test_tune_costs_the_layouts_budget():
+    """tune's force budget (studies.design.cost_setup) is the layout's attainable set."""
+    from shiptrack.studies.design import cost_setup
+
+    sc = shiptrack.load_scenario("realistic-osv-dp")
+    setup = cost_setup("realistic-osv-dp", {}, sc)
+    lo, hi = force_budget(lib.load("osv").layout)
+    assert setup.budget_source == "actuators.limit"
+    np.testing.assert_allclose(setup.budget, np.minimum(-lo, hi), rtol=1e-12)
+
+
+def test_compare_runs_a_thruster_scenario(tmp_path):
+    import csv
+
+    out = subprocess.run([sys.executable, "-m", "shiptrack", "compare", "realistic-osv-dp",
+                          "--controllers", "atan-output,passive-pd", "--set",
+                          "simulation.t_final=1.5", "--out", str(tmp_path), "--no-figures", "-q"],
+                         capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    rows = list(csv.DictReader((tmp_path / "comparison.csv").open()))
+    assert [r["controller"] for r in rows] == ["atan-output", "passive-pd"]
+    assert all(r["status"] == "ok" and float(r["t_end_s"]) == 1.5 for r in rows)
+    assert all(float(r["energy_total_J"]) > 0 for r in rows)   # the layout's shaft energy
