@@ -19,6 +19,8 @@ from shiptrack.world.reference import Line
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "baselines.md"
 VESSELS = vessel_library.available()
+#: The vessels with a per-axis thruster model (an underactuated layout, the Otter's, has none).
+THRUSTED = [n for n in VESSELS if vessel_library.load(n).actuators is not None]
 AT_REST = Line(start=[0.0, 0.0, 0.0], velocity=[0.0, 0.0, 0.0])
 
 
@@ -60,14 +62,15 @@ def test_pid_rule_is_a_triple_root_at_zeta_one():
 
 
 @pytest.mark.parametrize("zeta", [0.7, 1.0])
-@pytest.mark.parametrize("name", VESSELS)
+@pytest.mark.parametrize("name", THRUSTED)
 def test_backstepping_rule_puts_the_linearised_poles_at_the_bandwidth(name, zeta):
     record = vessel_library.load(name)
     vessel = record.vessel()
     w = tuning.default_bandwidth(vessel, record.actuators.limit)
     gains = tuning.backstepping_gains(vessel, w, zeta)
-    if name == "cybership2" and zeta < 1:
-        # Less damping than CyberShip II's coupled D allows: refused, not run unstable.
+    if name in ("cybership2", "cybership2-layout") and zeta < 1:
+        # Less damping than CyberShip II's coupled D allows: refused, not run unstable
+        # (cybership2-layout is the same hull with its thruster layout).
         with pytest.raises(ValueError, match="D \\+ Kd"):
             Backstepping(vessel, AT_REST, **gains)
         return
@@ -127,7 +130,7 @@ def _law(kind, vessel, w, zeta=1.0):
 
 
 @pytest.mark.parametrize("kind", tuning.BANDWIDTH_LAWS)
-@pytest.mark.parametrize("name", VESSELS)
+@pytest.mark.parametrize("name", THRUSTED)
 def test_force_budget_holds_for_each_laws_own_command(name, kind):
     """At the rule's bandwidth each law's own command (the real law, not the rule's
     formula) for the stated pose step and velocity error from rest stays within
