@@ -349,3 +349,25 @@ def test_compare_runs_a_thruster_scenario(tmp_path):
     assert [r["controller"] for r in rows] == ["atan-output", "passive-pd"]
     assert all(r["status"] == "ok" and float(r["t_end_s"]) == 1.5 for r in rows)
     assert all(float(r["energy_total_J"]) > 0 for r in rows)   # the layout's shaft energy
+
+
+# --------------------------------------------------------------------------- rudder
+def test_rudder_behind_a_propeller_closed_forms():
+    """The rudder of cybership2-layout: its inflow is the actuator disk's far slipstream
+    (momentum theory: T = rho A V_disk (V_inf - u_a), V_disk = (u_a + V_inf)/2), the lift
+    is linear in the angle at that speed, and the angle ramps at its rate to its limit."""
+    rudder = lib.load("cybership2-layout").layout.thrusters[0]
+    n, u_a = 25.0, 0.3                                   # rev/s, m/s
+    T = rudder.shaft.thrust(n)
+    assert T == pytest.approx(3.65034e-3 * n * n, rel=1e-12)
+    v_inf = math.sqrt(rudder.inflow_speed_sq(T, u_a))
+    area = math.pi * rudder.propeller_diameter ** 2 / 4
+    assert rudder.rho * area * 0.5 * (u_a + v_inf) * (v_inf - u_a) == pytest.approx(T, rel=1e-12)
+    delta = 0.2
+    q = 0.5 * 1025.0 * 0.0026 * v_inf ** 2
+    tau = rudder.generalized_force(n, delta, u_a)
+    assert tau[1] == pytest.approx(q * math.pi * delta, rel=1e-12)       # lift slope pi / rad
+    assert tau[2] == pytest.approx(0.078 * tau[0] - 0.499 * tau[1], rel=1e-12)
+    # angle: 0.5 rad/s to the 35 deg limit
+    assert rudder.rudder_step(0.0, 1.0, 0.4) == pytest.approx(0.2, rel=1e-12)
+    assert rudder.rudder_step(0.0, 1.0, 5.0) == pytest.approx(math.radians(35), rel=1e-12)
