@@ -371,3 +371,41 @@ def test_rudder_behind_a_propeller_closed_forms():
     # angle: 0.5 rad/s to the 35 deg limit
     assert rudder.rudder_step(0.0, 1.0, 0.4) == pytest.approx(0.2, rel=1e-12)
     assert rudder.rudder_step(0.0, 1.0, 5.0) == pytest.approx(math.radians(35), rel=1e-12)
+
+
+def test_a_layout_without_azimuths_has_no_angle_panel(supply_run):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    traces = plotting.PlotData.of(supply_run).thrusters
+    assert traces.azimuths == () and traces.panels == 6
+    fig = plotting.plot(supply_run, "controls")
+    try:
+        assert len(fig.axes) == 3 + 6
+        limits = [sorted(ln.get_ydata()[0] for ln in ax.get_lines()
+                         if ln.get_gid() == "thruster-limit") for ax in fig.axes[3:]]
+        # SIMsupply.m: 200 kN tunnels, 31.2 * 160^2 N = 798.72 kN mains, both ways
+        np.testing.assert_allclose(limits, [[-200, 200]] * 4 + [[-798.72, 798.72]] * 2,
+                                   rtol=1e-12)
+    finally:
+        plt.close(fig)
+
+
+def test_thruster_traces_cross_to_the_figure_worker_as_plain_arrays(osv_run, tmp_path):
+    """The figure helper gets no pickle: the traces go as a header and arrays, and back."""
+    import io
+
+    traces = plotting.PlotData.of(osv_run).thrusters
+    header, arrays = traces.to_message()
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    buf.seek(0)
+    with np.load(buf, allow_pickle=False) as npz:
+        back = plotting.ThrusterTraces.from_message(header, {k: npz[k] for k in npz.files})
+    assert back.names == traces.names and back.kinds == traces.kinds
+    for field in ("thrust", "thrust_command", "thrust_min", "thrust_max", "angle",
+                  "angle_command", "angle_min", "angle_max"):
+        np.testing.assert_array_equal(getattr(back, field), getattr(traces, field))
+    assert plotting.ThrusterTraces.from_message({}, {}) is None

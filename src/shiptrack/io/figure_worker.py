@@ -111,8 +111,13 @@ class FigureWorker:
             return
         data = PlotData.of(result)
         arrays = {k: v for k, v in vars(data).items() if isinstance(v, np.ndarray)}
+        header = {"out_dir": str(out_dir), "title": data.title}
+        if data.thrusters is not None:   # a thruster layout: its traces as plain arrays
+            extra, thr = data.thrusters.to_message()
+            header.update(extra)
+            arrays.update(thr)
         try:
-            _send(self._proc.stdin, {"out_dir": str(out_dir), "title": data.title}, arrays)
+            _send(self._proc.stdin, header, arrays)
             self._proc.stdin.close()
         except OSError:
             self._abandon()
@@ -174,14 +179,16 @@ def main() -> int:
     import matplotlib.figure  # noqa: F401  (the imports that overlap the run)
     import matplotlib.ticker  # noqa: F401
 
-    from shiptrack.sim.plotting import PlotData, write_figures
+    from shiptrack.sim.plotting import PlotData, ThrusterTraces, write_figures
 
     try:
         header, arrays = _receive(stdin)
     except EOFError:
         return 0  # the parent needed no figures after all
     try:
-        data = PlotData(**arrays, title=str(header["title"]))
+        thrusters = ThrusterTraces.from_message(header, arrays)
+        arrays = {k: v for k, v in arrays.items() if not k.startswith(ThrusterTraces.PREFIX)}
+        data = PlotData(**arrays, title=str(header["title"]), thrusters=thrusters)
         paths = write_figures(data, Path(header["out_dir"]))
     except OSError as exc:
         _send(stdout, {"kind": "oserror", "errno": exc.errno, "strerror": exc.strerror,

@@ -169,6 +169,26 @@ class ThrusterTraces:
         one for the azimuth angles when there are azimuths."""
         return len(self.names) + (1 if self.azimuths else 0)
 
+    #: Prefix of the arrays in :meth:`to_message` (they share a namespace with PlotData's).
+    PREFIX = "thrusters."
+
+    def to_message(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        """Plain data for :mod:`shiptrack.io.figure_worker` (no pickle): a header of the
+        names and kinds, and the arrays with :attr:`PREFIX`; :meth:`from_message` inverts it."""
+        header = {"thruster_names": list(self.names), "thruster_kinds": list(self.kinds)}
+        arrays = {self.PREFIX + k: v for k, v in vars(self).items() if isinstance(v, np.ndarray)}
+        return header, arrays
+
+    @classmethod
+    def from_message(cls, header: dict[str, Any], arrays: dict[str, np.ndarray]
+                     ) -> ThrusterTraces | None:
+        """The traces :meth:`to_message` wrote (``None`` if it wrote none)."""
+        if "thruster_names" not in header:
+            return None
+        fields = {k[len(cls.PREFIX):]: v for k, v in arrays.items() if k.startswith(cls.PREFIX)}
+        return cls(names=tuple(header["thruster_names"]),
+                   kinds=tuple(header["thruster_kinds"]), **fields)
+
     @classmethod
     def of(cls, result: Any) -> ThrusterTraces | None:
         """The traces of a run with a layout (its scenario's), else ``None``."""
