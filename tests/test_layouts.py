@@ -409,3 +409,14 @@ def test_thruster_traces_cross_to_the_figure_worker_as_plain_arrays(osv_run, tmp
                   "angle_command", "angle_min", "angle_max"):
         np.testing.assert_array_equal(getattr(back, field), getattr(traces, field))
     assert plotting.ThrusterTraces.from_message({}, {}) is None
+
+
+def test_run_prints_each_thruster():
+    from shiptrack.cli import _thruster_line
+
+    rec = {"name": "az", "time_at_limit_s": 1.25, "energy_J": 2.5e6, "peak_power_W": 3.0e5,
+           "angle_min_rad": -0.5, "angle_max_rad": 0.25, "angle_travel_rad": 4.0}
+    assert _thruster_line(rec) == ("thruster az: at its limit 1.2 s; energy 2.5 MJ, peak power "
+                                   "300 kW; angle -0.500 to 0.250 rad, turned 4 rad")
+    rec.update(energy_J=None, angle_min_rad=None)
+    assert _thruster_line(rec) == "thruster az: at its limit 1.2 s"

@@ -396,6 +396,8 @@ def _run_with(args: argparse.Namespace, start: float, scenario, out: Path, worke
     log.info(
         f"  final error: x {e['x_m']:.3e} m, y {e['y_m']:.3e} m, psi {e['psi_rad']:.3e} rad"
     )
+    for rec in (summary.get("thrusters") or {}).get("per_thruster", []):
+        log.info("  " + _thruster_line(rec))
     log.info(f"  engine: {_engine_line(scenario, result)}")
     log.info(f"  wrote {out}/ (timeseries.csv, timeseries.nc, summary.json"
              f"{', figures' if not args.no_figures else ''}) in {total:.2f} s")
@@ -403,6 +405,18 @@ def _run_with(args: argparse.Namespace, start: float, scenario, out: Path, worke
     # foreground (sim/compiled/policy.py ensure_compiled), so the engine, and the bytes
     # written, depend on the scenario alone, not on the state of numba's cache.
     return EXIT_OK if result.success else EXIT_RUN_FAILED
+
+
+def _thruster_line(rec: dict) -> str:
+    """One thruster's figures of summary.json for the run's printout (units in the text)."""
+    parts = [f"thruster {rec['name']}: at its limit {rec['time_at_limit_s']:.1f} s"]
+    if rec.get("energy_J") is not None:
+        parts.append(f"energy {rec['energy_J'] / 1e6:.3g} MJ, "
+                     f"peak power {rec['peak_power_W'] / 1e3:.4g} kW")
+    if rec.get("angle_min_rad") is not None:
+        parts.append(f"angle {rec['angle_min_rad']:.3f} to {rec['angle_max_rad']:.3f} rad, "
+                     f"turned {rec['angle_travel_rad']:.3g} rad")
+    return "; ".join(parts)
 
 
 def _setup_logging(args: argparse.Namespace) -> None:
