@@ -29,6 +29,29 @@ Two allocators over a :class:`~shiptrack.world.thrusters.ThrusterLayout`
   error of order ``w_i / w_s``; an infeasible one in least squares (in
   the budget-scaled norm).  An azimuth at zero thrust has ``G`` column 0
   and keeps its angle that tick (the linearisation sees no gain).
+
+The thrust weights ``w_i`` are either fixed (``cost = "thrust"``: the given
+``thrust_weights``) or power-aware (``cost = "power"``).  The shaft power at
+thrust ``f`` is ``P_i(f) = 2 pi K_Q |n|^3 = c_i |f|^{3/2}`` with
+``c_i = 2 pi K_Q / K_T^{3/2}`` (from ``T = K_T n|n|`` and ``Q = K_Q n|n|``;
+the power cost ``sum_i c_i |f_i|^{3/2}`` of Johansen, Fossen and Berge 2004,
+"Constrained nonlinear control allocation with singularity avoidance using
+sequential quadratic programming", IEEE TCST 12(1), eq. (4)).  The QP keeps a
+quadratic cost by matching it to the power curve at the last commanded thrust
+``f_0``: ``c_i |f|^{3/2} ~ c_i f^2 / |f_0|^{1/2}``, exact at ``f = f_0`` (one
+iteratively reweighted least-squares step per tick, whose fixed point is the
+power-optimal allocation; :func:`power_weights`).  In the normalised thrust
+``x = f/f_scale`` that is
+
+    w_i = t_i c_i f_scale,i^2 / sqrt(max(|f_0,i|, eps f_scale,i)) / P_bar,
+
+with ``t_i`` the ``thrust_weights``, ``eps = 0.01`` (a floor that keeps the
+weight of an idle thruster finite: at rest every weight is ``t_i P_max,i /
+(sqrt(eps) P_bar)``, proportional to the thruster's full power
+``P_max,i = c_i f_scale,i^{3/2}``) and ``P_bar`` the mean of the ``P_max,i``
+(so that the weights are of order 1, as the thrust cost's).  ``c_i`` uses the
+forward coefficients for ``f_0 >= 0``, the reverse ones (default: forward)
+below.
 """
 
 from __future__ import annotations
@@ -48,7 +71,8 @@ from shiptrack.world.thrusters import (
 )
 
 __all__ = ["PseudoInverseAllocator", "QPAllocator", "AllocatorState", "Allocation",
-           "AllocationQP", "ALLOCATION_SIGNALS"]
+           "AllocationQP", "ALLOCATION_SIGNALS", "ALLOCATION_COSTS", "POWER_FLOOR",
+           "power_coefficients", "power_weights"]
 
 Array = NDArray[np.float64]
 
@@ -60,6 +84,52 @@ ALLOCATION_SIGNALS: dict[str, str] = {
     "thrust": "N (one per thruster)",
     "angle": "rad (one per thruster; 0 for fixed thrusters)",
 }
+
+
+#: The words of ``QPAllocator.cost`` (``allocation.cost``).
+ALLOCATION_COSTS = ("thrust", "power")
+#: ``eps`` of the power-aware weights: the floor of ``|f_0|`` as a fraction of ``f_scale``.
+POWER_FLOOR = 0.01
+
+
+def power_coefficients(layout: ThrusterLayout) -> tuple[Array, Array]:
+    """``(c_forward, c_reverse)`` per thruster: ``P = c |f|^{3/2}`` W for thrust ``f`` N.
+
+    ``c = 2 pi K_Q / K_T^{3/2}`` (``T = K_T n|n|``, ``P = 2 pi K_Q |n|^3``); the
+    reverse coefficients default to the forward ones (``kq_reverse`` not given, or
+    no reverse thrust).
+
+    Raises
+    ------
+    ValueError
+        When a thruster's shaft has no ``kq_forward`` (no power model).
+    """
+    cf, cr = [], []
+    for t in layout.thrusters:
+        s = t.shaft
+        if s.kq_forward is None:
+            raise ValueError(f"cost = 'power' needs kq_forward on every thruster; "
+                             f"{t.name!r} has none (use cost = 'thrust')")
+        c = 2.0 * math.pi * s.kq_forward / s.kt_forward ** 1.5
+        kq_r = s.kq_forward if s.kq_reverse is None else s.kq_reverse
+        cf.append(c)
+        cr.append(2.0 * math.pi * kq_r / s.kt_reverse ** 1.5 if s.kt_reverse > 0 else c)
+    return np.array(cf), np.array(cr)
+
+
+def power_weights(f0: Array, f_scale: Array, c_forward: Array, c_reverse: Array,
+                  base: Array) -> Array:
+    """The power-aware ``w_i`` on ``x_i = f_i / f_scale,i`` about the last thrusts ``f0``.
+
+    ``w_i = base_i c_i f_scale,i^2 / sqrt(max(|f0_i|, eps f_scale,i)) / P_bar``,
+    ``P_bar = mean_j c_forward,j f_scale,j^{3/2}``, ``eps`` = :data:`POWER_FLOOR`
+    (module docstring): ``w_i x_i^2`` is the power ``c_i |f_i|^{3/2}`` over
+    ``P_bar`` where ``f_i = f0_i``, a quadratic in ``f_i`` elsewhere.
+    """
+    c = np.where(f0 >= 0, c_forward, c_reverse)
+    p_bar = float(np.mean(c_forward * f_scale ** 1.5))
+    return base * c * f_scale ** 2 / np.sqrt(np.maximum(np.abs(f0), POWER_FLOOR * f_scale)) \
+        / p_bar
 
 
 def _tau(tau: ArrayLike) -> Array:
@@ -160,11 +230,15 @@ class QPAllocator:
     slack_weight : float
         ``w_s`` on the budget-scaled slack (dimensionless).
     thrust_weights : tuple of float or None
-        ``w_i`` on each normalised thrust (default all 1).
+        ``w_i`` on each normalised thrust (default all 1); with ``cost = "power"``
+        a factor ``t_i`` of the power-aware weights (module docstring).
     change_weight : float
         ``w_c`` on the normalised thrust change (0: none).
     angle_weight : float
         ``w_a`` on the angle change over its largest tick value.
+    cost : str
+        ``"thrust"`` (fixed ``w_i``) or ``"power"`` (power-aware ``w_i`` about the
+        last commands, :func:`power_weights`; needs ``kq_forward`` on every shaft).
     """
 
     layout: ThrusterLayout
@@ -173,6 +247,7 @@ class QPAllocator:
     thrust_weights: tuple[float, ...] | None = None
     change_weight: float = 0.0
     angle_weight: float = 1e-3
+    cost: str = "thrust"
     _scales: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -187,11 +262,15 @@ class QPAllocator:
         w = np.ones(r) if self.thrust_weights is None else np.asarray(self.thrust_weights, float)
         if w.shape != (r,) or not np.all(w > 0):
             raise ValueError(f"thrust_weights must be {r} numbers > 0, got {self.thrust_weights!r}")
+        if self.cost not in ALLOCATION_COSTS:
+            raise ValueError(f"cost must be one of {', '.join(map(repr, ALLOCATION_COSTS))}, "
+                             f"got {self.cost!r}")
+        power = power_coefficients(self.layout) if self.cost == "power" else None
         lo, hi = self.layout.thrust_limits()
         f_scale = np.maximum(-lo, hi)
         b_lo, b_hi = force_budget(self.layout)
         tau_scale = np.maximum(np.maximum(-b_lo, b_hi), 1.0)   # 1 on an axis with no authority
-        object.__setattr__(self, "_scales", (w, f_scale, tau_scale))
+        object.__setattr__(self, "_scales", (w, f_scale, tau_scale, power))
 
     def initial_state(self) -> AllocatorState:
         """Zero thrust at the layout's initial angles."""
@@ -201,7 +280,7 @@ class QPAllocator:
     def qp(self, tau: ArrayLike, state: AllocatorState) -> AllocationQP:
         """The tick's QP in the form DAQP and Clarabel take (for checks against another solver)."""
         tau = _tau(tau)
-        w, f_scale, tau_scale = self._scales
+        w, f_scale, tau_scale, power = self._scales
         L = self.layout
         lo, hi = L.thrust_limits()
         r = len(L.thrusters)
@@ -222,6 +301,8 @@ class QPAllocator:
         d_max = rates * self.dt
         d_norm = np.where(d_max > 0, d_max, 1.0)
         x0 = f0 / f_scale
+        if power is not None:
+            w = power_weights(f0, f_scale, power[0], power[1], w)
         H = self.slack_weight * A.T @ A
         H[:r, :r] += np.diag(w) + self.change_weight * np.eye(r)
         H[r:, r:] += self.angle_weight * np.diag(1.0 / d_norm ** 2)

@@ -136,7 +136,9 @@ class QPAllocation:
 
     Parameters are those of ``QPAllocator`` with ``dt`` the controller
     ``period``: ``slack_weight`` (``w_s``), ``thrust_weights`` (``w_i``),
-    ``change_weight`` (``w_c``), ``angle_weight`` (``w_a``).  Each tick solves
+    ``change_weight`` (``w_c``), ``angle_weight`` (``w_a``), ``cost`` (``"thrust"``:
+    fixed ``w_i``; ``"power"``: power-aware ``w_i`` about the last commands,
+    :func:`~shiptrack.control.allocation.power_weights`).  Each tick solves
     one QP with DAQP, warm started from the last active set (the state's
     ``sense``); a failed warm start is solved again cold (counted in the
     report as ``n_cold_restarts``).
@@ -148,13 +150,14 @@ class QPAllocation:
     thrust_weights: tuple[float, ...] | None = None
     change_weight: float = 0.0
     angle_weight: float = 1e-3
+    cost: str = "thrust"
     _solver: QPAllocator = field(init=False, repr=False)
 
     def __post_init__(self):
         object.__setattr__(self, "_solver", QPAllocator(
             self.layout, self.period, slack_weight=self.slack_weight,
             thrust_weights=self.thrust_weights, change_weight=self.change_weight,
-            angle_weight=self.angle_weight))
+            angle_weight=self.angle_weight, cost=self.cost))
 
     def initial_state(self) -> AllocationState:
         """Zero thrust at the layout's angles, no active set."""
@@ -200,7 +203,7 @@ class QPAllocation:
     def describe(self) -> dict[str, Any]:
         return {"type": "qp", "slack_weight": self.slack_weight,
                 "change_weight": self.change_weight, "angle_weight": self.angle_weight,
-                "thrust_weights": (None if self.thrust_weights is None
+                "cost": self.cost, "thrust_weights": (None if self.thrust_weights is None
                                    else list(self.thrust_weights))}
 
 

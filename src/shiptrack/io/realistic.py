@@ -222,9 +222,10 @@ def _allocation(cfg: dict[str, Any], record: VesselRecord, period: float):
         allocator = QPAllocation(
             layout, period, slack_weight=float(cfg["allocation.slack_weight"]),
             thrust_weights=weights, change_weight=float(cfg["allocation.change_weight"]),
-            angle_weight=float(cfg["allocation.angle_weight"]))
+            angle_weight=float(cfg["allocation.angle_weight"]), cost=cfg["allocation.cost"])
     except ValueError as exc:
-        raise ScenarioError("allocation", str(exc)) from None
+        key = "allocation.cost" if "cost" in str(exc) else "allocation"
+        raise ScenarioError(key, str(exc)) from None
     return allocator, thrusters
 
 

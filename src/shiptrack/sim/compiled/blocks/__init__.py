@@ -6,7 +6,13 @@ Each module holds one block's compiled form beside the names of its readable for
 ``PDFeedForward``, ``PIDFeedForward``, ``Backstepping``),
 :mod:`~shiptrack.sim.compiled.blocks.passive`, :mod:`~shiptrack.sim.compiled.blocks.ekf`,
 :mod:`~shiptrack.sim.compiled.blocks.highgain` (the observers of
-:mod:`shiptrack.control.observers`).  Each gives a :class:`shiptrack.blocks.CompiledForm`
+:mod:`shiptrack.control.observers`), :mod:`~shiptrack.sim.compiled.blocks.qp_allocation`
+and :mod:`~shiptrack.sim.compiled.blocks.pinv_allocation` (the allocators of
+:mod:`shiptrack.control.allocators`: ``step(state, tau, t, params, out_command,
+out_state)``, the controller's signature with the demand as input and thrusts and
+angles as output); :mod:`~shiptrack.sim.compiled.blocks.propulsion` holds the
+thrusters' kernels (:class:`shiptrack.world.propulsion.ThrusterDynamics` over a hold).
+Each gives a :class:`shiptrack.blocks.CompiledForm`
 with the array signature of :mod:`shiptrack.blocks`, the same a plugin's ``compiled()``
 gives, and the compiled sampled loop runs both the same way
 (:mod:`shiptrack.sim.compiled.generated`).  They live here, on the engines' floor,
@@ -34,6 +40,8 @@ BUILTIN: dict[tuple[str, str], tuple[str, tuple[Any, ...]]] = {
     ("shiptrack.control.observers", "PassiveObserver"): ("passive", ()),
     ("shiptrack.control.observers", "ExtendedKalmanFilter"): ("ekf", ()),
     ("shiptrack.control.observers", "HighGainObserver"): ("highgain", ()),
+    ("shiptrack.control.allocators", "QPAllocation"): ("qp_allocation", ()),
+    ("shiptrack.control.allocators", "PseudoInverseAllocation"): ("pinv_allocation", ()),
 }
 #: The full-state laws ``SampledFullState`` runs: law class name -> kind of ``fullstate``.
 FULLSTATE_LAWS = {"PDFeedForward": "pd", "PIDFeedForward": "pid", "Backstepping": "backstepping"}
