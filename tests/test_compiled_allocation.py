@@ -16,6 +16,7 @@ import math
 import numpy as np
 import pytest
 
+import shiptrack
 from shiptrack.control.allocation import AllocatorState, power_weights
 from shiptrack.control.allocators import PseudoInverseAllocation, QPAllocation
 from shiptrack.world import thrusters as th
@@ -230,3 +231,39 @@ def test_compiled_thruster_segment_equals_the_readable_one(layout):
         e = np.zeros(r)
         cprop.energy(params, r, seg_c, dt, cuts, e)
         np.testing.assert_allclose(e, seg.energy(), rtol=1e-12)
+
+
+# --------------------------------------------------------------------------- the loops
+@pytest.mark.parametrize("name, over", [
+    pytest.param("realistic-supply-dp", {}, id="supply-qp"),
+    pytest.param("realistic-supply-dp", {"allocation.type": "pinv"}, id="supply-pinv"),
+    pytest.param("realistic-supply-azimuth-dp", {}, id="azimuth-qp"),
+])
+def test_compiled_loop_agrees_with_the_readable_loop(name, over):
+    """10 s from the 7 m offset (the thrusters saturate), on the same sea and noise: both
+    loops integrate the same closed-form thruster force with the same embedded pair, cut
+    points and step-size control, so they differ only by rounding, amplified by the closed
+    loop; the QP solutions themselves differ by about 1e-8 relative (DAQP against the box
+    active set on a Hessian of condition about 1e8).  Positions agree within 1e-6 m and
+    headings within 1e-8 rad (measured 1e-10 m with azimuths, 1e-14 m without), every
+    thruster signal within 1e-6 of its largest value, the energy within 1e-8 relative and
+    the time at the thrust limits exactly."""
+    res = {}
+    for engine in ("fast", "reference"):
+        sc = shiptrack.load_scenario(name, overrides={
+            "simulation.t_final": 10.0, "simulation.engine": engine, **over})
+        res[engine] = shiptrack.simulate(sc)
+        assert res[engine].success, res[engine].message
+    a, b = res["fast"], res["reference"]
+    assert a.stats["engine"] == "compiled" and b.stats["engine"] == "readable"
+    assert np.max(np.abs(a.eta[:, :2] - b.eta[:, :2])) < 1e-6
+    assert np.max(np.abs(a.eta[:, 2] - b.eta[:, 2])) < 1e-8
+    assert set(a.thrusters) == set(b.thrusters)
+    for key, want in b.thrusters.items():
+        scale = max(np.max(np.abs(want)), 1.0)
+        assert np.max(np.abs(a.thrusters[key] - want)) < 1e-6 * scale, key
+    np.testing.assert_allclose(a.stats["energy"], b.stats["energy"], rtol=1e-8)
+    np.testing.assert_array_equal(a.stats["time_at_limit"], b.stats["time_at_limit"])
+    np.testing.assert_array_equal(a.saturated, b.saturated)
+    assert a.stats["thrusters"] == b.stats["thrusters"]
+    assert a.stats["allocation"] == b.stats["allocation"]

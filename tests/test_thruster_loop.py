@@ -120,14 +120,14 @@ def test_allocation_keys_are_validated_and_need_a_layout():
     assert err.value.where == "allocation.type" and "no [[thrusters]]" in err.value.problem
 
 
-def test_the_compiled_engine_is_refused_and_auto_says_why():
-    with pytest.raises(ScenarioError) as err:
-        shiptrack.load_scenario(SUPPLY, overrides={"simulation.engine": "fast"})
-    assert err.value.where == "simulation.engine"
+def test_the_compiled_engine_runs_layouts():
+    """Thruster layouts run on the compiled sampled loop (issue 20), under "fast" and "auto"."""
     from shiptrack.sim.engine import sampled_engine
 
-    which, why = sampled_engine(shiptrack.load_scenario(SUPPLY))
-    assert which == "readable" and "[[thrusters]] layout" in why
+    sc = shiptrack.load_scenario(SUPPLY, overrides={"simulation.engine": "fast"})
+    assert sampled_engine(sc) == ("compiled", None)
+    pytest.importorskip("numba")
+    assert sampled_engine(shiptrack.load_scenario(SUPPLY)) == ("compiled", None)
 
 
 def test_the_layout_budget_is_what_the_tuning_rule_sees():
@@ -148,7 +148,9 @@ def test_the_layout_budget_is_what_the_tuning_rule_sees():
 # --------------------------------------------------------------------------- runs
 @pytest.fixture(scope="module")
 def supply_run():
-    sc = shiptrack.load_scenario(SUPPLY)
+    """The readable loop's 200 s run (the compiled loop is checked against it in
+    tests/test_compiled_allocation.py)."""
+    sc = shiptrack.load_scenario(SUPPLY, overrides={"simulation.engine": "reference"})
     return shiptrack.simulate(sc)
 
 
@@ -157,7 +159,7 @@ def test_supply_dp_runs_200_s(supply_run):
     r = supply_run
     assert r.success, r.message
     assert r.t[-1] == pytest.approx(200.0)
-    assert r.stats["engine"] == "readable" and "layout" in r.stats["engine_reason"]
+    assert r.stats["engine"] == "readable"
     assert r.stats["thrusters"] == list(supply_vessel_layout().names)
     # station kept: within 3 m and 3 deg over the last 100 s (0.5 m GNSS noise, Hs 2 m)
     late = r.t >= 100

@@ -175,8 +175,7 @@ def check_layout_keys(cfg: dict[str, Any], given: set[str], record: VesselRecord
     the layout's per-axis budget in ``actuators.*`` (:func:`layout_actuators`).
 
     With a layout: an ``actuators.*`` key other than the value the layout gives
-    (the recorded value of a summary passes), and ``simulation.engine = "fast"``
-    (the compiled loop has no allocation yet).  Without one: any ``allocation.*``
+    (the recorded value of a summary passes).  Without one: any ``allocation.*``
     key.
     """
     vkey = "vessel.file" if cfg["vessel.file"] else "vessel.preset"
@@ -200,10 +199,6 @@ def check_layout_keys(cfg: dict[str, Any], given: set[str], record: VesselRecord
             raise ScenarioError(key, f"{vkey} {record.name!r} has a [[thrusters]] layout, whose "
                                 "force budget replaces [actuators]; give one or the other (a "
                                 "vessel file with [thrust] limits, or remove [actuators])")
-    if cfg["simulation.engine"] == "fast":
-        raise ScenarioError("simulation.engine", f"{vkey} {record.name!r} has a [[thrusters]] "
-                            "layout; thrust allocation runs on the readable sampled loop only "
-                            '(the compiled loop has none yet); use "auto" or "reference"')
     cfg.update(derived)
 
 
@@ -218,11 +213,15 @@ def _allocation(cfg: dict[str, Any], record: VesselRecord, period: float):
     if cfg["allocation.type"] == "pinv":
         return PseudoInverseAllocation(layout, period), thrusters
     weights = (float(cfg["allocation.thrust_weight"]),) * len(layout.thrusters)
+    cost = cfg["allocation.cost"]
+    if cost == "auto":  # the power model needs every shaft's torque coefficient
+        cost = ("power" if all(t.shaft.kq_forward is not None for t in layout.thrusters)
+                else "thrust")
     try:
         allocator = QPAllocation(
             layout, period, slack_weight=float(cfg["allocation.slack_weight"]),
             thrust_weights=weights, change_weight=float(cfg["allocation.change_weight"]),
-            angle_weight=float(cfg["allocation.angle_weight"]), cost=cfg["allocation.cost"])
+            angle_weight=float(cfg["allocation.angle_weight"]), cost=cost)
     except ValueError as exc:
         key = "allocation.cost" if "cost" in str(exc) else "allocation"
         raise ScenarioError(key, str(exc)) from None

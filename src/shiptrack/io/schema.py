@@ -464,11 +464,12 @@ KEYS: dict[str, Key] = {
         _s("allocation.thrust_weight", "float", 1.0, "",
            'Weight w_i of every normalised thrust f_i / f_max,i, allocation.type = "qp" (one '
            "value for all thrusters).", low=0.0, strict=True, high=1e6),
-        _s("allocation.cost", "str", "power", "",
+        _s("allocation.cost", "str", "auto", "",
            'Thrust cost of allocation.type = "qp" (docs/thrusters.md): "power" (each '
            "thruster's shaft power c_i |f_i|^(3/2), as a quadratic matched to it at the last "
-           'command; needs kq_forward on every thruster) or "thrust" (w_i (f_i / f_max,i)^2).',
-           choices=("power", "thrust")),
+           'command; needs kq_forward on every thruster), "thrust" (w_i (f_i / f_max,i)^2), '
+           'or "auto" ("power" when every thruster has kq_forward, else "thrust"; the run '
+           "records which).", choices=("auto", "power", "thrust")),
         _s("current.type", "str", "none", "",
            '"none", "constant", or "gauss-markov" (first-order Gauss-Markov speed).',
            choices=("none", "constant", "gauss-markov")),

@@ -148,16 +148,12 @@ def simulate_auto(scenario: Any) -> Any:
 def readable_only(scenario: Any) -> str | None:
     """Why ``scenario.sampled`` must run on the readable loop whatever the compiled one covers.
 
-    A thruster layout (``scenario.sampled.thrusters``, with its allocator): the
-    compiled sampled loop has no thrust allocation or thruster dynamics yet.
-    None otherwise (then :func:`shiptrack.sim.compiled.coverage.unsupported` decides).
+    None: a thruster layout (``scenario.sampled.thrusters``, with its allocator) runs on
+    the compiled loop too (its blocks' compiled forms in
+    :mod:`shiptrack.sim.compiled.blocks`), so nothing is readable-only here;
+    :func:`shiptrack.sim.compiled.coverage.unsupported` decides.
     """
-    setup = getattr(scenario, "sampled", None)
-    if getattr(setup, "thrusters", None) is None:
-        return None
-    return ("the vessel's [[thrusters]] layout (thrust allocation, shaft and azimuth "
-            "dynamics) runs on the readable sampled loop only; the compiled loop has no "
-            "allocation yet")
+    return None
 
 
 def unsupported_sampled(scenario: Any) -> str | None:
@@ -209,7 +205,7 @@ def _simulate_sampled(scenario: Any, progress: Callable[[float, float], None] | 
     which, why = sampled_engine(scenario)
     # both loops get the observer (the compiled one covers the built-in observers)
     extra: dict[str, Any] = {"observer": getattr(setup, "observer", None)}
-    if getattr(setup, "thrusters", None) is not None:  # readable only (readable_only)
+    if getattr(setup, "thrusters", None) is not None:  # a thruster layout, both loops
         extra.update(allocator=setup.allocator, thrusters=setup.thrusters)
     if which == "compiled":
         from shiptrack.sim.compiled.policy import ensure_compiled

@@ -71,7 +71,8 @@ EXTRA_MODULES: dict[str, tuple[str, ...]] = {
     # equations); the generated drivers of a pair are named by their sources instead
     # (shiptrack.sim.compiled.generated)
     "sampled": tuple(f"shiptrack.sim.compiled.blocks.{name}" for name in
-                     ("_observer", "atan", "fullstate", "passive", "ekf", "highgain")),
+                     ("_observer", "atan", "fullstate", "passive", "ekf", "highgain",
+                      "propulsion", "qp_allocation", "pinv_allocation")),
 }
 GROUPS: tuple[str, ...] = tuple(KERNEL_MODULES)
 #: The numba functions an engine's warm path loads from numba's cache (the others are

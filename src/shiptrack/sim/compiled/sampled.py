@@ -136,6 +136,8 @@ def warm_up(problem: Any = None, batch: bool = False) -> float:
                    nu0=problem.nu0, sensors=setup.sensors, actuators=setup.actuators,
                    environment=setup.environment, options=opts, reference=problem.reference,
                    observer=getattr(setup, "observer", None))
+        if getattr(setup, "thrusters", None) is not None:
+            run.update(allocator=setup.allocator, thrusters=setup.thrusters)
     else:
         rec = load("monohull-32m")
         ctrl = SampledController(AtanTracking(rec.vessel(), -1.5), Line([0, 0, 0], [1, 0, 0]),
@@ -168,7 +170,9 @@ def unsupported_problem(problem: Any) -> str | None:
         return (f"scenario.sampled is not a sampled-loop set-up ({type(setup).__name__} has "
                 f"no {', '.join(missing)})")
     why = uncovered_run(setup.controller, setup.plant, setup.sensors, setup.actuators,
-                        setup.environment, problem.reference, getattr(setup, "observer", None))
+                        setup.environment, problem.reference, getattr(setup, "observer", None),
+                        allocator=getattr(setup, "allocator", None),
+                        thrusters=getattr(setup, "thrusters", None))
     if why is None and setup.options.method not in METHODS:
         why = (f"simulation.method = {setup.options.method!r} is an implicit solve_ivp method of "
                f"the readable loop; the compiled loop integrates with {', '.join(METHODS)}")
@@ -268,11 +272,43 @@ def _block_reason(block: Any, role: str) -> str | None:
     return None
 
 
+def thrusters_reason(allocator: Any, thrusters: Any) -> str | None:
+    """Why the compiled loop cannot run a thruster layout's blocks, or None.
+
+    The thrusters must be exactly :class:`~shiptrack.world.propulsion.ThrusterDynamics`
+    (main, tunnel and azimuth thrusters, at most ``R_MAX``), the allocator a built-in one
+    (:class:`~shiptrack.control.allocators.QPAllocation`,
+    :class:`~shiptrack.control.allocators.PseudoInverseAllocation`, by exact type) or a
+    block with ``compiled()`` (the controller's signature: demand in, thrusts then angles
+    out).
+    """
+    from shiptrack.world.propulsion import ThrusterDynamics
+
+    if (allocator is None) != (thrusters is None):
+        return "allocator and thrusters: give both (a thruster layout) or neither"
+    if thrusters is None:
+        return None
+    if type(thrusters) is not ThrusterDynamics:
+        return f"thrusters must be ThrusterDynamics, got {type(thrusters).__name__}"
+    k = _kernels()
+    if len(thrusters.names) > k.R_MAX:
+        return (f"the compiled loop runs layouts of at most {k.R_MAX} thrusters, got "
+                f"{len(thrusters.names)}")
+    if not _builtin(allocator) and getattr(allocator, "compiled", None) is None:
+        return (f"the allocator {type(allocator).__name__} has no compiled form; the built-ins "
+                "are QPAllocation, PseudoInverseAllocation")
+    if getattr(allocator, "layout", thrusters.layout) is not thrusters.layout:
+        return "the allocator and the thrusters must share one layout"
+    return None
+
+
 def uncovered_run(
     controller: Any, plant: Any, sensors: Any = None, actuators: Any = None,
-    environment: Any = None, reference: Any = None, observer: Any = None,
+    environment: Any = None, reference: Any = None, observer: Any = None, *,
+    allocator: Any = None, thrusters: Any = None,
 ) -> str | None:
-    """:func:`covers`, plus the recorded ``reference`` (Sinusoid or Line) and the observer.
+    """:func:`covers`, plus the recorded ``reference`` (Sinusoid or Line), the observer and
+    a thruster layout's blocks (:func:`thrusters_reason`).
 
     An observer is covered when it has a compiled form (a built-in one of
     :mod:`shiptrack.control.observers` by exact type, or a block with
@@ -290,6 +326,10 @@ def uncovered_run(
     if reason is None and reference is not None and type(reference) not in (Sinusoid, Line):
         reason = ("the recorded reference must be a Sinusoid or Line, got "
                   f"{type(reference).__name__}")
+    if reason is None:
+        reason = thrusters_reason(allocator, thrusters)
+    if reason is None and thrusters is not None and actuators is not None:
+        reason = "actuators: a thruster layout (allocator, thrusters) replaces the actuators"
     return reason
 
 
@@ -358,6 +398,30 @@ def _initial(form: Any, block: Any) -> Array:
         raise TypeError(f"{type(block).__name__}: a compiled form's first state must be "
                         f"state_size = {form.state_size} floats, got shape {arr.shape}")
     return np.ascontiguousarray(arr)
+
+
+def pack_thrusters(p: Array, allocator: Any, thrusters: Any) -> dict[str, Any]:
+    """A thruster layout's blocks, packed: the thrusters into ``p`` (``P_THR``, ``P_TPAR``)
+    and the allocator's compiled form (``apar``, ``aini``, ``aform``); empty without."""
+    from shiptrack.sim.compiled.blocks import propulsion
+
+    k = _kernels()
+    if thrusters is None:
+        return dict(aform=None, apar=np.zeros(0), aini=np.zeros(0), n_thr=0)
+    r = len(thrusters.names)
+    lo, hi = thrusters.budget
+    p[k.P_THR], p[k.P_THR + 1] = 1.0, r
+    p[k.P_THR + 2:k.P_THR + 5] = lo
+    p[k.P_THR + 5:k.P_THR + 8] = hi
+    tp = propulsion.pack(thrusters)
+    p[k.P_TPAR:k.P_TPAR + tp.size] = tp
+    aform = _form(allocator)
+    apar = np.ascontiguousarray(np.asarray(aform.params, dtype=float).ravel())
+    aini = _initial(aform, allocator) if aform.initial_state is not None else None
+    if aini is None or aini.size < 2 * r:
+        raise TypeError(f"{type(allocator).__name__}: an allocator's compiled state must start "
+                        f"with its last thrusts and angles (2 r = {2 * r} numbers)")
+    return dict(aform=aform, apar=apar, aini=aini, n_thr=r)
 
 
 def pack_blocks(p: Array, controller: Any, observer: Any = None) -> dict[str, Any]:
@@ -494,6 +558,8 @@ def pack_run(
     options: LoopOptions | None = None,
     reference: Sinusoid | Line | None = None,
     observer: Any = None,
+    allocator: Any = None,
+    thrusters: Any = None,
 ) -> dict[str, Any]:
     """Realise the random blocks and pack one run into arrays for the kernels.
 
@@ -504,7 +570,7 @@ def pack_run(
     """
     k = _kernels()
     reason = uncovered_run(controller, plant, sensors, actuators, environment, reference,
-                           observer)
+                           observer, allocator=allocator, thrusters=thrusters)
     if reason is not None:
         raise TypeError(f"the compiled sampled loop does not cover this run: {reason}")
     if reference is None:
@@ -530,11 +596,14 @@ def pack_run(
     pack_plant(p, plant)
     blocks = pack_blocks(p, controller, observer)
     pack_actuators(p, actuators)
+    thr = pack_thrusters(p, allocator, thrusters)
+    blocks["blk"][k.B_NAP], blocks["blk"][k.B_NAS] = thr["apar"].size, thr["aini"].size
+    blocks["pair"] = (*blocks["pair"], None if thr["aform"] is None else thr["aform"].function)
     p[k.P_REFR:k.P_REFR + 15] = k.reference_params(reference)
     wave, wind, cur, rfb, rfv = pack_environment(p, env)
 
     reals = []
-    cut_cap = 4 + rfb.size
+    cut_cap = 4 + rfb.size + 3 * thr["n_thr"]
     for i, name in enumerate(("gnss", "compass", "gyro")):
         sensor = getattr(sensors, name)
         if sensor is None:
@@ -564,7 +633,8 @@ def pack_run(
     p[k.P_DOP] = 1.0 if dop else 0.0
     return dict(par=p, wave=wave, wind=wind, cur=cur, rfb=rfb, rfv=rfv, sens=sens,
                 method=opts.method, n_ticks=n_ticks, controller=controller, plant=plant,
-                options=opts, observer=observer, **blocks,
+                options=opts, observer=observer, **blocks, **thr, allocator=allocator,
+                thrusters=thrusters,
                 sensors=[n for n, r in zip(("gnss", "compass", "gyro"), reals, strict=True)
                          if r is not None])
 
@@ -601,24 +671,27 @@ def stack_runs(packs: Sequence[dict[str, Any]]) -> dict[str, Any]:
     for i, pk in enumerate(packs):
         rfv[i, :pk["rfv"].shape[0]] = pk["rfv"]
     n_ticks = max(pk["n_ticks"] for pk in packs)
-    cini, oini = pad("cini", ()), pad("oini", ())
+    cini, oini, aini = pad("cini", ()), pad("oini", ()), pad("aini", ())
+    r_max = max(pk["n_thr"] for pk in packs)
+    n_cols = k.N_COLS + (3 + k.N_THR_COLS * r_max if r_max else 0)
     return dict(
         par=np.stack([pk["par"] for pk in packs]),
         wave=pad("wave", (4,)), wind=pad("wind", (3,)), cur=pad("cur", (3,)),
         rfb=pad("rfb", ()), rfv=rfv, sens=pad("sens", (3, 7)),
         cpar=pad("cpar", ()), opar=pad("opar", ()), cini=cini, oini=oini,
+        apar=pad("apar", ()), aini=aini, afin=np.full(aini.shape, np.nan),
         blk=np.stack([pk["blk"] for pk in packs]),
         method=packs[0]["method"], pair=packs[0]["pair"],
-        out=np.full((n, n_ticks, k.N_COLS), np.nan),
+        out=np.full((n, n_ticks, n_cols), np.nan),
         info=np.zeros((n, k.N_INFO), dtype=np.int64),
         finfo=np.zeros((n, k.N_FINFO)),
         cfin=np.full(cini.shape, np.nan), ofin=np.full(oini.shape, np.nan),
     )
 
 
-def _pair_key(pack: dict[str, Any]) -> tuple[int, int, bool]:
-    cfun, ofun, state_inputs = pack["pair"]
-    return id(cfun), id(ofun), state_inputs
+def _pair_key(pack: dict[str, Any]) -> tuple[int, int, bool, int]:
+    cfun, ofun, state_inputs, afun = pack["pair"]
+    return id(cfun), id(ofun), state_inputs, id(afun)
 
 
 def tick_of(batch: dict[str, Any]) -> Any:
@@ -645,7 +718,7 @@ def run_packed(batch: dict[str, Any], parallel: bool = True, rows: slice | None 
     names = ("par", "wave", "wind", "cur", "rfb", "rfv", "sens")
     args = (*(batch[n][sel] for n in names), A, B, C, E5, E3,
             *(batch[n][sel] for n in ("cpar", "opar", "cini", "oini", "blk", "out", "info",
-                                      "finfo", "cfin", "ofin")))
+                                      "finfo", "cfin", "ofin", "apar", "aini", "afin")))
     if parallel:
         import numba
 
@@ -737,6 +810,7 @@ def unpack_result(batch: dict[str, Any], r: int, pack: dict[str, Any],
             signals[f"observer.{name}"] = cols(a, a + 3)
         for name, a in (("eta", k.O_EST_ETA), ("nu", k.O_EST_NU)):
             signals[f"estimate.{name}"] = cols(a, a + 3)
+    thr_arrays = _unpack_thrusters(batch, r, pack, o, stats)
     return SampledResult(
         t=o[:, k.O_T].copy(), eta=cols(k.O_ETA, k.O_ETA + 3), nu=cols(k.O_NU, k.O_NU + 3),
         eta_d=cols(k.O_ETAD, k.O_ETAD + 3), e=cols(k.O_E, k.O_E + 3),
@@ -748,8 +822,33 @@ def unpack_result(batch: dict[str, Any], r: int, pack: dict[str, Any],
         current=cols(k.O_CUR, k.O_CUR + 2), saturated=o[:, k.O_SAT:k.O_SAT + 3] != 0.0,
         status=_STATUS[int(info[k.I_STATUS])],
         message=_message(int(info[k.I_END]), fin, ctrl, opts),
-        stats=stats, wall_time=wall_time, signals=signals,
+        stats=stats, wall_time=wall_time, signals=signals, thrusters=thr_arrays,
     )
+
+
+def _unpack_thrusters(batch: dict[str, Any], r: int, pack: dict[str, Any], o: Array,
+                      stats: dict[str, Any]) -> dict[str, Array]:
+    """A thruster run's ``result.thrusters`` arrays and stats (as the readable loop's)."""
+    k = _kernels()
+    n_thr = pack["n_thr"]
+    if not n_thr:
+        return {}
+    fin = batch["finfo"][r]
+    afin = batch["afin"][r]
+    allocator, aform = pack["allocator"], pack["aform"]
+    stats.update(thrusters=list(pack["thrusters"].names),
+                 energy=fin[k.F_ENERGY:k.F_ENERGY + n_thr].copy(),
+                 time_at_limit=fin[k.F_TLIM:k.F_TLIM + n_thr].copy(),
+                 allocation=describe(allocator),
+                 **{f"allocation.{name}": int(afin[i]) for name, i in aform.counters.items()})
+    base = k.O_THR + 3
+    out = {"tau_allocated": np.ascontiguousarray(o[:, k.O_THR:k.O_THR + 3])}
+    for name, block in (("thrust_cmd", k.THR_TCMD), ("angle_cmd", k.THR_ACMD),
+                        ("thrust", k.THR_THRUST), ("shaft_speed", k.THR_SPEED),
+                        ("angle", k.THR_ANGLE), ("power", k.THR_POWER)):
+        a = base + block * n_thr
+        out[name] = np.ascontiguousarray(o[:, a:a + n_thr])
+    return out
 
 
 def simulate_sampled_compiled(
@@ -764,6 +863,8 @@ def simulate_sampled_compiled(
     options: LoopOptions | None = None,
     reference: Sinusoid | Line | None = None,
     observer: Any = None,
+    allocator: Any = None,
+    thrusters: Any = None,
 ) -> SampledResult:
     """Compiled twin of :func:`shiptrack.sim.sampled_loop.simulate_sampled`.
 
@@ -791,6 +892,10 @@ def simulate_sampled_compiled(
         Feeds its estimate to a ``SampledFullState`` (without one, the law gets
         the true state); the estimate is recorded as ``signals["estimate.eta"]``,
         ``signals["estimate.nu"]`` (and ``observer.eta``, ``observer.nu``).
+    allocator, thrusters : optional
+        A thruster layout, as for ``simulate_sampled``: a ``QPAllocation`` or
+        ``PseudoInverseAllocation`` (or an allocator with ``compiled()``) and its
+        ``ThrusterDynamics``; recorded in ``result.thrusters`` and ``stats``.
 
     Returns
     -------
@@ -799,7 +904,7 @@ def simulate_sampled_compiled(
     start = time.perf_counter()
     pack = pack_run(controller, plant, eta0, nu0, sensors=sensors, actuators=actuators,
                     environment=environment, options=options, reference=reference,
-                    observer=observer)
+                    observer=observer, allocator=allocator, thrusters=thrusters)
     batch = stack_runs([pack])
     run_packed(batch, parallel=False)
     return unpack_result(batch, 0, pack, wall_time=time.perf_counter() - start)

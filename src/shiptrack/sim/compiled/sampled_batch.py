@@ -134,7 +134,8 @@ def _run(problem: Any) -> dict[str, Any]:
     return dict(controller=s.controller, plant=s.plant, eta0=problem.eta0, nu0=problem.nu0,
                 sensors=s.sensors, actuators=s.actuators, environment=s.environment,
                 options=s.options, reference=problem.reference,
-                observer=getattr(s, "observer", None))
+                observer=getattr(s, "observer", None),
+                allocator=getattr(s, "allocator", None), thrusters=getattr(s, "thrusters", None))
 
 
 def simulate_sampled_batch(

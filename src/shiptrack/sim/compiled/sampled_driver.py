@@ -15,7 +15,8 @@ every pair.
 
 One tick at ``t``: the observer's update (with the force the controller expected
 over the period that just ended), the controller's input and step, the end code the
-controller reports, and the force it expects over the next period.
+controller reports, the allocator's step (with a thruster layout: ``ALLOCATOR``,
+``HAS_ALLOCATOR``), and the force the controller expects over the next period.
 
 The header below makes the template importable on its own (a controller that
 commands nothing, no observer); its tick is never compiled from here.
@@ -28,11 +29,13 @@ import math
 from numba import carray, cfunc
 
 # -- generated header: begin --
+from shiptrack.sim.compiled.sampled_kernels import no_allocator as ALLOCATOR
 from shiptrack.sim.compiled.sampled_kernels import no_controller as CONTROLLER
 from shiptrack.sim.compiled.sampled_kernels import no_observer as OBSERVER
 
 STATE_INPUTS = False
 HAS_OBSERVER = False
+HAS_ALLOCATOR = False
 # -- generated header: end --
 
 from shiptrack.sim.compiled.sampled_kernels import (  # noqa: E402
@@ -46,10 +49,12 @@ from shiptrack.sim.compiled.sampled_kernels import (  # noqa: E402
     IO_MEAS,
     IO_REF,
     IO_TAUOBS,
+    IO_THR,
     IO_Y,
     N_IO,
     N_PAR,
     P_H,
+    R_MAX,
     TICK_SIGNATURE,
     controller_input,
     expected_force,
@@ -60,7 +65,7 @@ __all__ = ["tick"]
 
 @cfunc(TICK_SIGNATURE, cache=True)
 def tick(t, p_, cp_, ncp, op_, nop, cs_, cs_next_, ncs, ob_, ob_next_, nos, io_,
-         cstatus):  # pragma: no cover (numba)
+         cstatus, ap_, nap, as_, as_next_, nas):  # pragma: no cover (numba)
     """One tick of the blocks at ``t``; returns the end code (``END_T_FINAL``: go on).
 
     Arguments are pointers (with lengths) to the run's parameters ``p``, the
@@ -68,7 +73,8 @@ def tick(t, p_, cp_, ncp, op_, nop, cs_, cs_next_, ncs, ob_, ob_next_, nos, io_,
     the new state, copied back) and the tick's inputs and outputs ``io`` (``IO_*``:
     the measurement and the true state in; the estimate, the command and the
     expected force out); ``cstatus`` is the index of the controller's end code in its
-    state (-1: none).
+    state (-1: none); ``ap``, ``as``, ``as_next`` the allocator's parameters and states
+    (its commands go to ``io[IO_THR:]``).
     """
     p = carray(p_, (N_PAR,))
     cp = carray(cp_, (ncp,))
@@ -78,6 +84,9 @@ def tick(t, p_, cp_, ncp, op_, nop, cs_, cs_next_, ncs, ob_, ob_next_, nos, io_,
     ob = carray(ob_, (nos,))
     ob_next = carray(ob_next_, (nos,))
     io = carray(io_, (N_IO,))
+    ap = carray(ap_, (nap,))
+    als = carray(as_, (nas,))
+    als_next = carray(as_next_, (nas,))
     meas = io[IO_MEAS:IO_MEAS + 4]
     est = io[IO_EST:IO_EST + 6]
     command = io[IO_CMD:IO_CMD + 3]
@@ -101,6 +110,11 @@ def tick(t, p_, cp_, ncp, op_, nop, cs_, cs_next_, ncs, ob_, ob_next_, nos, io_,
         cs[i] = cs_next[i]
     if cstatus >= 0 and end == END_T_FINAL:
         end = int(cs[cstatus])
+    if HAS_ALLOCATOR:
+        # the demand to thrusts and angles, held over the period
+        ALLOCATOR(als, command, t, ap, io[IO_THR:IO_THR + 2 * R_MAX], als_next)
+        for i in range(nas):
+            als[i] = als_next[i]
     if HAS_OBSERVER:
         expected_force(p, p[P_H], command, io[IO_EXPECTED:IO_EXPECTED + 3],
                        io[IO_ESEG:IO_ESEG + 15].reshape((5, 3)), tau_obs)

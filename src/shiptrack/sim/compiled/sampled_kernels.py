@@ -114,6 +114,13 @@ from typing import Any
 import numpy as np
 from numba import njit, prange, types
 
+from shiptrack.sim.compiled.blocks.propulsion import NT as _NT
+from shiptrack.sim.compiled.blocks.propulsion import begin_segment as thruster_begin_segment
+from shiptrack.sim.compiled.blocks.propulsion import energy as thruster_energy
+from shiptrack.sim.compiled.blocks.propulsion import force_at as thruster_force
+from shiptrack.sim.compiled.blocks.propulsion import kinks as thruster_kinks
+from shiptrack.sim.compiled.blocks.propulsion import power_at as thruster_power
+from shiptrack.sim.compiled.blocks.propulsion import state_at as thruster_state
 from shiptrack.sim.compiled.equations import (
     body_to_earth,
     earth_to_body,
@@ -178,7 +185,15 @@ P_REFR = 181  # the recorded reference (tracking error, divergence bound): as P_
 #: The controller's own copy of the thrusters (the observer's expected force), laid out
 #: as ``P_ACT``: flag, limit (3), rate limit (3), time constant (3).
 P_CACT = 196
-N_PAR = 206
+#: A thruster layout (with an allocator; ``P_ACT`` is then 0): flag, number of thrusters
+#: ``r``, the per-axis budget ``tau_min`` (3) and ``tau_max`` (3), N, N, N m (a demand
+#: outside it is recorded as saturated); then, from ``P_TPAR``, the thrusters' kernel
+#: parameters (:mod:`shiptrack.sim.compiled.blocks.propulsion`, ``NT`` per thruster).
+P_THR = 206
+P_TPAR = 214
+#: The most thrusters a layout may have in the compiled loop.
+R_MAX = 12
+N_PAR = P_TPAR + _NT * R_MAX
 
 #: Per-run integers of the blocks (``blk``): the lengths of the controller's and the
 #: observer's parameters and states, the index of the controller's end code in its
@@ -192,7 +207,9 @@ B_NSIG = 5
 B_HASOBS = 6
 B_SIG = 7
 N_SIG = 9
-N_BLK = B_SIG + N_SIG
+B_NAP = B_SIG + N_SIG  # the allocator's parameters and state (0: none)
+B_NAS = B_NAP + 1
+N_BLK = B_NAS + 1
 
 #: The tick's inputs and outputs (``io``): the measurement ``[x, y, psi, r]`` (NaN:
 #: missing), the true state, the estimate fed to the controller, its command, the
@@ -207,15 +224,18 @@ IO_EXPECTED = 22
 IO_ESEG = 25
 IO_CY = 40
 IO_REF = 55
-N_IO = 64
+IO_THR = 64  # the allocator's commands: thrusts (r, N), then angles (r, rad)
+N_IO = IO_THR + 2 * R_MAX
 
-#: The C signature of a controller and observer pair's tick (the generated
+#: The C signature of a controller, observer and allocator's tick (the generated
 #: ``shiptrack.sim.compiled.sampled_driver.tick``): ``end = tick(t, p, cp, ncp, op, nop,
-#: cs, cs_next, ncs, ob, ob_next, nos, io, cstatus)``; pointers to float64 arrays and
-#: their lengths.  Every pair's tick has this one type, so the loop is compiled once.
+#: cs, cs_next, ncs, ob, ob_next, nos, io, cstatus, ap, nap, as, as_next, nas)``;
+#: pointers to float64 arrays and their lengths.  Every tick has this one type, so the
+#: loop is compiled once.
 _F = types.CPointer(types.float64)
 TICK_SIGNATURE = types.int64(types.float64, _F, _F, types.int64, _F, types.int64, _F, _F,
-                             types.int64, _F, _F, types.int64, _F, types.int64)
+                             types.int64, _F, _F, types.int64, _F, types.int64,
+                             _F, types.int64, _F, _F, types.int64)
 
 #: Output columns of ``out`` (as SAMPLED_COLUMNS, saturation as 0/1).
 O_T = 0
@@ -235,6 +255,17 @@ O_SAT = 37
 O_EST_ETA = 40  # the estimate fed to a full-state law (eta, nu; NaN without an observer)
 O_EST_NU = 43
 N_COLS = 46
+#: With a thruster layout, ``out`` has more columns from ``O_THR``: the allocated
+#: ``B(alpha_c) f_c`` (3), then ``r`` each of the commanded thrust and angle, the
+#: thrust, shaft speed, angle and power at the tick (``THR_*`` blocks of ``r``).
+O_THR = N_COLS
+THR_TCMD = 0
+THR_ACMD = 1
+THR_THRUST = 2
+THR_SPEED = 3
+THR_ANGLE = 4
+THR_POWER = 5
+N_THR_COLS = 6
 
 #: Integer results.
 I_STATUS = 0
@@ -251,7 +282,9 @@ F_TRATE = 3
 F_T0 = 6
 F_T1 = 7
 F_T2 = 8
-N_FINFO = 9
+F_ENERGY = 9  # per thruster: energy (J), then the time its command sat at its limit (s)
+F_TLIM = F_ENERGY + R_MAX
+N_FINFO = F_TLIM + R_MAX
 
 #: The loop's scalars between its pieces (``ws``): the step size, the proposal after
 #: the first step of the last tick, evaluations, steps, rejections, message times.
@@ -792,6 +825,8 @@ def rhs(
     r = y[5]
     if par[P_ACT] != 0.0:
         a0, a1, a2 = actuator_value(t - t_seg, seg, par)
+    elif par[P_THR] != 0.0:
+        a0, a1, a2 = thruster_force(par[P_TPAR:], int(par[P_THR + 1]), seg[5:9], t - t_seg)
     else:
         a0 = held[0]
         a1 = held[1]
@@ -1004,6 +1039,14 @@ def no_controller(state: np.ndarray, y: np.ndarray, t: float, params: np.ndarray
     """A controller of the compiled-form signature that commands nothing (the template's)."""
     for i in range(3):
         out_command[i] = 0.0
+
+
+@njit(cache=True)
+def no_allocator(state: np.ndarray, y: np.ndarray, t: float, params: np.ndarray,
+                 out_command: np.ndarray, out_state: np.ndarray) -> None:  # pragma: no cover
+    """The allocator of a run without a thruster layout (never called: ``HAS_ALLOCATOR``
+    is False)."""
+    return
 
 
 @njit(cache=True)
@@ -1322,6 +1365,94 @@ def end_hold(t1: float, y: np.ndarray, seg: np.ndarray, applied: np.ndarray, p: 
 
 
 @njit(cache=True, inline="always")
+def begin_thrusters(row: np.ndarray, p: np.ndarray, command: np.ndarray, io: np.ndarray,
+                    tst: np.ndarray, seg: np.ndarray) -> None:
+    """With a thruster layout: the hold's thruster segment (``seg[5:9]``, from the state
+    ``tst[0]`` speeds, ``tst[1]`` angles and the allocator's commands in ``io``) and the
+    tick's row: the force at ``t`` (applied), the demand outside the budget (saturated),
+    the allocated force and the per-thruster columns (from ``O_THR``)
+    [``simulate_sampled``'s thruster branch, ``_record_thrusters``]."""
+    r = int(p[P_THR + 1])
+    tp = p[P_TPAR:]
+    tc = io[IO_THR:IO_THR + r]
+    ac = io[IO_THR + r:IO_THR + 2 * r]
+    ts = seg[5:9]
+    thruster_begin_segment(tp, r, tst[0], tst[1], tc, ac, ts)
+    a0, a1, a2 = thruster_force(tp, r, ts, 0.0)
+    row[O_APPLIED] = a0
+    row[O_APPLIED + 1] = a1
+    row[O_APPLIED + 2] = a2
+    for i in range(3):
+        sat = command[i] > p[P_THR + 5 + i] or command[i] < p[P_THR + 2 + i]
+        row[O_SAT + i] = 1.0 if sat else 0.0
+    if row.size < O_THR + 3 + N_THR_COLS * r:
+        return
+    # the allocated force B(alpha_c) f_c, at the commanded angles
+    X = 0.0
+    Y = 0.0
+    N = 0.0
+    for i in range(r):
+        b = _NT * i
+        kind = tp[b + 12]
+        f = tc[i]
+        if kind == 0.0:
+            X += f
+            N -= tp[b + 11] * f
+        elif kind == 1.0:
+            Y += f
+            N += tp[b + 10] * f
+        else:
+            ca = math.cos(ac[i])
+            sa = math.sin(ac[i])
+            X += ca * f
+            Y += sa * f
+            N += (tp[b + 10] * sa - tp[b + 11] * ca) * f
+    row[O_THR] = X
+    row[O_THR + 1] = Y
+    row[O_THR + 2] = N
+    base = O_THR + 3
+    thruster_state(tp, r, ts, 0.0, tst[2], tst[3], tst[4])
+    thruster_power(tp, r, ts, 0.0, tst[5])
+    for i in range(r):
+        row[base + THR_TCMD * r + i] = tc[i]
+        row[base + THR_ACMD * r + i] = ac[i]
+        row[base + THR_THRUST * r + i] = tst[4, i]
+        row[base + THR_SPEED * r + i] = tst[2, i]
+        row[base + THR_ANGLE * r + i] = tst[3, i]
+        row[base + THR_POWER * r + i] = tst[5, i]
+
+
+@njit(cache=True, inline="always")
+def thruster_cuts(t: float, p: np.ndarray, command: np.ndarray, io: np.ndarray,
+                  seg: np.ndarray, kb: np.ndarray, cuts: np.ndarray, m: int,
+                  time_sat: np.ndarray, tacc: np.ndarray) -> int:
+    """With a thruster layout, before the hold ``(t, t + h)``: its kinks added to the ``m``
+    sorted ``cuts`` (returns the new number), its energy and the time each command sits
+    at its thrust limit added to ``tacc[0]``, ``tacc[1]``, the demand's saturated time to
+    ``time_sat`` [``simulate_sampled``: ``seg.kinks``, ``seg.energy()``, ``at_limit``]."""
+    h = p[P_H]
+    r = int(p[P_THR + 1])
+    tp = p[P_TPAR:]
+    ts = seg[5:9]
+    for i in range(3):
+        sat = command[i] > p[P_THR + 5 + i] or command[i] < p[P_THR + 2 + i]
+        time_sat[i] += h * (1.0 if sat else 0.0)
+    nk = thruster_kinks(tp, r, ts, h, kb)
+    for j in range(nk):
+        m = _insert_sorted(cuts, m, kb[j] + t)
+    thruster_energy(tp, r, ts, h, kb, tacc[0])
+    for i in range(r):
+        b = _NT * i
+        hi = tp[b + 4] * tp[b + 3] ** 2
+        lo = -tp[b + 5] * tp[b + 2] ** 2
+        tol = 1e-9 * max(hi, -lo)
+        f = io[IO_THR + i]
+        if f >= hi - tol or (lo < 0 and f <= lo + tol):
+            tacc[1, i] += h
+    return m
+
+
+@njit(cache=True, inline="always")
 def loop_buffers(p: np.ndarray, n_stages: int) -> tuple:
     """The work arrays of one run: ``(y, f, K, y_new, ytmp, work, ws, scratch, rec, nxt,
     last, cuts)`` (the state from ``P_Y0``; no step size yet: ``ws[W_HABS] = -1``)."""
@@ -1347,8 +1478,8 @@ def loop_buffers(p: np.ndarray, n_stages: int) -> tuple:
 
 @njit(cache=True, inline="always")
 def finish_run(r: int, status: int, end: int, n_rec: int, ws: np.ndarray,
-               time_sat: np.ndarray, time_rate: np.ndarray, info: np.ndarray,
-               finfo: np.ndarray) -> None:
+               time_sat: np.ndarray, time_rate: np.ndarray, tacc: np.ndarray,
+               info: np.ndarray, finfo: np.ndarray) -> None:
     """Write row ``r`` of ``info`` (``I_*``) and ``finfo`` (``F_*``)."""
     info[r, I_STATUS] = status
     info[r, I_END] = end
@@ -1359,6 +1490,9 @@ def finish_run(r: int, status: int, end: int, n_rec: int, ws: np.ndarray,
     for i in range(3):
         finfo[r, F_TSAT + i] = time_sat[i]
         finfo[r, F_TRATE + i] = time_rate[i]
+    for i in range(tacc.shape[1]):
+        finfo[r, F_ENERGY + i] = tacc[0, i]
+        finfo[r, F_TLIM + i] = tacc[1, i]
     finfo[r, F_T0] = ws[W_FT0]
     finfo[r, F_T1] = ws[W_FT1]
     finfo[r, F_T2] = ws[W_FT2]
@@ -1374,7 +1508,8 @@ def run_one(
     tab_A: np.ndarray, tab_B: np.ndarray, tab_C: np.ndarray, tab_E5: np.ndarray,
     tab_E3: np.ndarray, cpar: np.ndarray, opar: np.ndarray, cini: np.ndarray,
     oini: np.ndarray, blk: np.ndarray, out: np.ndarray, info: np.ndarray,
-    finfo: np.ndarray, cfin: np.ndarray, ofin: np.ndarray,
+    finfo: np.ndarray, cfin: np.ndarray, ofin: np.ndarray, apar: np.ndarray,
+    aini: np.ndarray, afin: np.ndarray,
 ) -> None:
     """Run the sampled-data loop of row ``r`` (the loop of ``simulate_sampled``).
 
@@ -1386,7 +1521,10 @@ def run_one(
     :func:`integrate_hold`, :func:`end_hold`).  Ends with the readable loop's
     statuses: a block's end code, the speed or position bound, a solver failure.
     Writes ``out[r]``, ``info[r]``, ``finfo[r]`` and the blocks' final states
-    ``cfin[r]``, ``ofin[r]``.
+    ``cfin[r]``, ``ofin[r]``, ``afin[r]``.  With a thruster layout (``P_THR``) the tick
+    also runs the allocator (``apar``, ``aini``: its parameters and first state), whose
+    commands the thrusters follow over the hold (:func:`begin_thrusters`,
+    :func:`thruster_cuts`; the force ``B(alpha(s)) T(n(s))`` in :func:`rhs`).
     """
     p = par[r]
     fb = rfb[r]
@@ -1399,7 +1537,12 @@ def run_one(
     cs_next = np.empty(b[B_NCS])
     ob = oini[r, :b[B_NOS]].copy()
     ob_next = np.empty(b[B_NOS])
+    ap = apar[r, :b[B_NAP]].copy()
+    als = aini[r, :b[B_NAS]].copy()
+    als_next = np.empty(b[B_NAS])
     has_obs = b[B_HASOBS] != 0
+    has_thr = p[P_THR] != 0.0
+    n_thr = int(p[P_THR + 1])
     h = p[P_H]
     n_ticks = int(p[P_NTICKS])
     y, f, K, y_new, ytmp, work, ws, scratch, rec, nxt, last, cuts = loop_buffers(
@@ -1409,7 +1552,13 @@ def run_one(
     command = io[IO_CMD:IO_CMD + 3]
     meas = io[IO_MEAS:IO_MEAS + 4]
     applied = np.zeros(3)
-    seg = np.zeros((5, 3))
+    seg = np.zeros((9, max(3, n_thr)))
+    tst = np.zeros((6, max(1, n_thr)))  # speeds, angles, then scratch
+    kb = np.empty(3 * max(1, n_thr))
+    tacc = np.zeros((2, n_thr))
+    if has_thr:
+        for i in range(n_thr):
+            tst[1, i] = als[n_thr + i] if als.size >= 2 * n_thr else 0.0
     rf = np.zeros(3)
     ref = np.empty(9)
     time_sat = np.zeros(3)
@@ -1424,10 +1573,12 @@ def run_one(
             io[IO_Y + i] = y[i]
         end = tick(t, p.ctypes, cp.ctypes, cp.size, op.ctypes, op.size, cs.ctypes,
                    cs_next.ctypes, cs.size, ob.ctypes, ob_next.ctypes, ob.size, io.ctypes,
-                   b[B_CSTATUS])
+                   b[B_CSTATUS], ap.ctypes, ap.size, als.ctypes, als_next.ctypes, als.size)
         row = out[r, n]
         ri = begin_hold(row, t, y, meas, command, p, wave[r], wind[r], cur[r], fb, fv,
                         scratch, applied, seg, rf, ref)
+        if has_thr:
+            begin_thrusters(row, p, command, io, tst, seg)
         for j in range(b[B_NSIG]):
             row[O_SIG + j] = cs[b[B_SIG + j]]
         if has_obs:
@@ -1441,18 +1592,27 @@ def run_one(
             break
         t1 = (n + 1) * h
         m = cut_points(t, t1, p, seg, fb, sn, nxt, cuts, time_sat, time_rate)
+        if has_thr:
+            m = thruster_cuts(t, p, command, io, seg, kb, cuts, m, time_sat, tacc)
         end = integrate_hold(t, t1, m, ri, y, f, K, y_new, ytmp, work, ws, seg, command, rf,
                              p, wave[r], wind[r], cur[r], fb, fv, sn, rec, nxt, cuts, tab_A,
                              tab_B, tab_C, tab_E5, tab_E3, scratch)
         if end == END_T_FINAL:
             end = end_hold(t1, y, seg, applied, p, sn, rec, nxt, ref, ws)
+            if has_thr:  # the thrusters' state at the hold's end: the next hold's start
+                thruster_state(p[P_TPAR:], n_thr, seg[5:9], h, tst[2], tst[3], tst[4])
+                for i in range(n_thr):
+                    tst[0, i] = tst[2, i]
+                    tst[1, i] = tst[3, i]
         if end != END_T_FINAL:
             break
-    finish_run(r, status_of(end), end, n_rec, ws, time_sat, time_rate, info, finfo)
+    finish_run(r, status_of(end), end, n_rec, ws, time_sat, time_rate, tacc, info, finfo)
     for i in range(cs.size):
         cfin[r, i] = cs[i]
     for i in range(ob.size):
         ofin[r, i] = ob[i]
+    for i in range(als.size):
+        afin[r, i] = als[i]
 
 
 @njit(cache=True, parallel=True)
@@ -1462,10 +1622,12 @@ def run_batch(
     tab_B: np.ndarray, tab_C: np.ndarray, tab_E5: np.ndarray, tab_E3: np.ndarray,
     cpar: np.ndarray, opar: np.ndarray, cini: np.ndarray, oini: np.ndarray,
     blk: np.ndarray, out: np.ndarray, info: np.ndarray, finfo: np.ndarray,
-    cfin: np.ndarray, ofin: np.ndarray,
+    cfin: np.ndarray, ofin: np.ndarray, apar: np.ndarray, aini: np.ndarray,
+    afin: np.ndarray,
 ) -> None:
     """Every row in parallel (``numba.prange``), each exactly as :func:`run_one`, so the
     results are bit-identical to single runs and independent of the number of threads."""
     for r in prange(par.shape[0]):
         run_one(tick, r, par, wave, wind, cur, rfb, rfv, sens, tab_A, tab_B, tab_C, tab_E5,
-                tab_E3, cpar, opar, cini, oini, blk, out, info, finfo, cfin, ofin)
+                tab_E3, cpar, opar, cini, oini, blk, out, info, finfo, cfin, ofin, apar, aini,
+                afin)
