@@ -466,7 +466,7 @@ KEYS: dict[str, Key] = {
            "value for all thrusters).", low=0.0, strict=True, high=1e6),
         _s("allocation.cost", "str", "auto", "",
            'Thrust cost of allocation.type = "qp" (docs/thrusters.md): "power" (each '
-           "thruster's shaft power c_i |f_i|^(3/2), as a quadratic matched to it at the last "
+           "thruster's shaft power c_i abs(f_i)^1.5, as a quadratic matched to it at the last "
            'command; needs kq_forward on every thruster), "thrust" (w_i (f_i / f_max,i)^2), '
            'or "auto" ("power" when every thruster has kq_forward, else "thrust"; the run '
            "records which).", choices=("auto", "power", "thrust")),
