@@ -267,3 +267,23 @@ def test_compiled_loop_agrees_with_the_readable_loop(name, over):
     np.testing.assert_array_equal(a.saturated, b.saturated)
     assert a.stats["thrusters"] == b.stats["thrusters"]
     assert a.stats["allocation"] == b.stats["allocation"]
+
+
+def test_a_batch_of_layout_runs_is_bit_identical_to_single_runs():
+    """The batch path (``simulate_sampled_batch``: QP and pseudo-inverse runs, and a run
+    without a layout, each group with its own tick) against single compiled runs."""
+    from shiptrack.sim.compiled.sampled_batch import simulate_sampled_batch
+
+    probs = [shiptrack.load_scenario("realistic-supply-dp", overrides={
+        "simulation.t_final": 5.0, "gnss.seed": seed, "allocation.type": kind})
+        for seed, kind in ((1, "qp"), (2, "pinv"), (3, "qp"))]
+    probs.append(shiptrack.load_scenario("realistic-monohull",
+                                         overrides={"simulation.t_final": 2.0}))
+    batch = simulate_sampled_batch(probs, store="runs")
+    for prob, run in zip(probs, batch.runs, strict=True):
+        single = shiptrack.simulate(prob)
+        assert single.stats["engine"] == "compiled"
+        np.testing.assert_array_equal(run.eta, single.eta)
+        assert run.thrusters.keys() == single.thrusters.keys()
+        for key, value in single.thrusters.items():
+            np.testing.assert_array_equal(run.thrusters[key], value)
