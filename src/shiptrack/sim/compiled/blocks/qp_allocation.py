@@ -21,7 +21,10 @@ Layout of ``params`` (:func:`pack`): a header (``H_*``), then :data:`NQ` numbers
 per thruster (``Q_*``), then the per-axis force budget ``tau_scale`` (3).  State:
 the last commanded thrusts (r, N) and angles (r, rad), the working set (n =
 r + azimuths: -1 at the lower bound, +1 at the upper, 2 fixed, 0 free), two counters
-(solves that hit the iteration limit, total iterations) and the workspace.
+(``n_iteration_limit``: solves that hit the iteration limit or met a subproblem matrix
+that is not positive definite, e.g. ``angle_weight = 0`` on an idle azimuth, where DAQP
+fails; such a tick keeps the feasible start, the last commands clipped to the tick's
+bounds; ``n_iterations``: all iterations) and the workspace.
 """
 
 from __future__ import annotations
