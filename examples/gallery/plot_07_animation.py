@@ -23,4 +23,4 @@ anim = result.animate(fps=10, speed=10)
 # the object shows itself inline). The frames are decimated to the stated rate: frame
 # ``i`` shows the run at ``t0 + i * speed / fps``.
 
-anim
+anim  # noqa: B018 (the last expression: shown as the player)
