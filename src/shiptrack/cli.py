@@ -130,12 +130,16 @@ def _build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--check", action="store_true",
                        help="exit 1 when a target is missed (each is printed [met] or "
                        "[NOT met]); without it the exit is 0 once the figures are printed")
-    bench.add_argument("--only", choices=("realistic", "work-precision", "nmpc"), default=None,
+    bench.add_argument("--only", choices=("realistic", "work-precision", "nmpc", "step"),
+                       default=None,
                        help="run one section: realistic = the sampled-data loop, readable "
                        "against compiled, and its batches (about 3 min); work-precision = "
                        "error against time for the fast path, C/CVODE and scipy over rtol "
                        "1e-6..1e-12; nmpc = the NMPC law's solve time per tick and "
-                       "constraint violations at horizons 20 and 40 (the mpc extra)")
+                       "constraint violations at horizons 20 and 40 (the mpc extra); "
+                       "step = p50 and p99 latency of one real-time step "
+                       "(shiptrack.sim.realtime), compiled "
+                       "and readable, for atan + filter, EKF + PD and EKF + NMPC")
     rob = command("robustness",
                   "measure the k2 trade-off: noise, disturbance, saturation, model error",
                   "Runs the sweep specs shipped in shiptrack/sweeps/robustness-*.toml "

@@ -59,7 +59,8 @@ from shiptrack.world.environment import Environment
 from shiptrack.world.reference import tracking_error
 from shiptrack.world.sensors import SensorSuite
 
-__all__ = ["LoopOptions", "SampledResult", "simulate_sampled", "SAMPLED_COLUMNS"]
+__all__ = ["LoopOptions", "SampledResult", "simulate_sampled", "SAMPLED_COLUMNS", "ControlState",
+           "control_initial", "control_tick", "integrate_hold", "hold_edges"]
 
 Array = NDArray[np.float64]
 
@@ -326,6 +327,182 @@ def _read_sensors(sensors, reals, last, t, history, y):
     return Measurement(out.get("gnss"), out.get("compass"), out.get("gyro")), last
 
 
+@dataclass(frozen=True)
+class ControlState:
+    """The controller side's state between ticks (:func:`control_tick`).
+
+    Attributes
+    ----------
+    controller, observer : Any
+        The blocks' own states (``observer`` is ``None`` without an observer).
+    expected : ndarray (3,)
+        The state of the controller's copy of the thrusters (``actuator_model``),
+        N, N, N m; zeros without one.
+    observer_force : ndarray (3,)
+        The force the observer is fed at the next tick: the force the controller
+        expects over the period that just ended (N, N, N m).
+    """
+
+    controller: Any
+    observer: Any
+    expected: Array
+    observer_force: Array
+
+
+def expectation_model(controller: Controller, observer: Observer | None) -> ActuatorSet | None:
+    """The controller's copy of the thrusters that forms the observer's input, or None."""
+    return getattr(controller, "actuator_model", None) if observer is not None else None
+
+
+def control_initial(controller: Controller, observer: Observer | None) -> ControlState:
+    """The controller side's state before the first tick."""
+    model = expectation_model(controller, observer)
+    return ControlState(
+        controller=controller.initial_state(),
+        observer=None if observer is None else observer.initial_state(),
+        expected=np.zeros(3) if model is None else model.initial_state(),
+        observer_force=np.zeros(3),
+    )
+
+
+def control_tick(
+    controller: Controller, observer: Observer | None, state: ControlState,
+    measurement: Measurement, t: float, truth: Array | None = None,
+) -> tuple[Array, Any, ControlState, Any, Any]:
+    """One tick of the controller side at ``t``: the observer, the controller, the force
+    the observer will be fed (steps 2 of the module docstring).
+
+    The one implementation of the blocks' tick: :func:`simulate_sampled`, the
+    real-time step (:mod:`shiptrack.sim.realtime`), the FMU-plant loop
+    (:mod:`shiptrack.sim.fmu_plant`) and the controller FMU (:mod:`shiptrack.io.fmu`) all
+    call it.
+
+    Parameters
+    ----------
+    controller, observer : Controller, Observer or None
+    state : ControlState
+        From :func:`control_initial` or the previous tick.
+    measurement : Measurement
+        The newest samples at ``t`` (``None`` channels: none new).
+    t : float
+        The tick time, s.
+    truth : ndarray (6,), optional
+        The true ``[eta, nu]``: what a full-state law gets without an observer.
+
+    Returns
+    -------
+    command : ndarray
+        The controller's command (shape (3,) for a valid one), N, N, N m.
+    y : Measurement or Estimate
+        What the controller got.
+    state : ControlState
+        The new state.
+    report, observer_report : StepReport or None
+        The blocks' reports after the tick.
+    """
+    ostate, oreport = state.observer, None
+    if observer is not None:
+        estimate, ostate = observer.update(ostate, measurement, state.observer_force, t)
+        oreport = report_of(observer, ostate)
+        u = estimate
+    elif inputs_of(controller) == "state":
+        if truth is None:
+            raise ValueError("truth: a full-state controller without an observer needs the "
+                             "true state [eta, nu]; give an observer for a live source")
+        u = Estimate(eta=truth[:3].copy(), nu=truth[3:].copy())
+    else:
+        u = measurement
+    command, cstate = controller.step(state.controller, u, t)
+    command = np.asarray(command, dtype=float)
+    report = report_of(controller, cstate)
+    model = expectation_model(controller, observer)
+    expected = state.expected
+    if model is not None and command.shape == (3,):
+        expected_seg = model.segment(expected, command, float(controller.period))
+        observer_force = expected_seg.mean
+        expected = expected_seg.end
+    else:
+        observer_force = command
+    return command, u, ControlState(cstate, ostate, expected, observer_force), report, oreport
+
+
+def _rhs(plant: Plant, env: Any, t_seg0: float, seg: Any, held: Array, hold_time: float):
+    """The plant's right-hand side on one smooth piece of a hold."""
+    # hold_time lies inside the piece: the random force keeps the piece's own
+    # value up to the piece's end point (where a right-continuous lookup at t
+    # would already give the next hold's value).
+    def rhs(t: float, s: Array) -> Array:
+        eta, nu = s[:3], s[3:]
+        tau = seg(t - t_seg0) if seg is not None else held
+        tau_total = tau + env.force(t, eta, nu, hold_time)
+        nu_dot = plant.acceleration(nu, tau_total, env.current_velocity(t), eta[2])
+        return np.concatenate((rotation(eta[2]) @ nu, nu_dot))
+    return rhs
+
+
+def hold_edges(t: float, t1: float, seg: Any, env: Any) -> Array:
+    """The cut points of a hold ``[t, t1]``: its ends, the actuators' (or thrusters')
+    kinks and the random force's switches inside it, sorted."""
+    cuts = np.zeros(0) if seg is None else seg.kinks + t
+    inside = (env.breakpoints > t) & (env.breakpoints < t1)
+    cuts = np.concatenate((cuts, env.breakpoints[inside]))
+    return np.concatenate(([t], np.unique(cuts), [t1]))
+
+
+def integrate_hold(
+    plant: Plant, env: Any, opts: LoopOptions, seg: Any, command: Array, y: Array,
+    t: float, t1: float, history: _History | None = None,
+) -> tuple[Array, int, str | None, bool]:
+    """Integrate the plant over one hold ``[t, t1]`` piece by piece (step 4).
+
+    ``seg`` is the actuators' (or thrusters') force over the hold (callable on
+    ``s = time - t``), ``None`` to hold ``command`` exactly.  Each smooth piece
+    between :func:`hold_edges` is one ``solve_ivp`` call; its dense output is added
+    to ``history`` (for sensor samples between ticks).
+
+    Returns
+    -------
+    y : ndarray (6,)
+        The state at ``t1`` (or where the run stopped).
+    nfev : int
+        Plant evaluations.
+    failed : str or None
+        Why the solver failed, if it did.
+    too_fast : bool
+        The speed bound (a terminal event) was crossed.
+    """
+    from scipy.integrate import solve_ivp  # here: importing shiptrack does not import scipy
+
+    def speed_event(t: float, s: Array) -> float:
+        return opts.speed_bound - math.hypot(s[3], s[4])
+
+    speed_event.terminal = True  # type: ignore[attr-defined]
+    edges = hold_edges(t, t1, seg, env)
+    nfev = 0
+    budget = EvaluationBudget(tick_evaluation_budget(t1 - t))
+    for a, b in zip(edges[:-1], edges[1:]):
+        if b - a <= 1e-14:
+            continue
+        rhs = budget.counted(_rhs(plant, env, t, seg, command, 0.5 * (a + b)))
+        try:
+            with np.errstate(all="ignore"):
+                sol = solve_ivp(rhs, (a, b), y, method=opts.method, rtol=opts.rtol,
+                                atol=opts.atol, dense_output=True, events=speed_event)
+        except BudgetExhausted:
+            return y, nfev + budget.used, step_budget_message(t, t1, budget.used), False
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            return y, nfev, f"solver raised {exc!r} on [{a:.6g}, {b:.6g}] s", False
+        nfev += sol.nfev
+        if sol.status == 1:
+            return sol.y[:, -1], nfev, None, True
+        if sol.status != 0 or not np.all(np.isfinite(sol.y[:, -1])):
+            return y, nfev, f"solver failed on [{a:.6g}, {b:.6g}] s: {sol.message}", False
+        if history is not None:
+            history.add(a, b, sol.sol)
+        y = sol.y[:, -1]
+    return y, nfev, None, False
+
+
 def simulate_sampled(
     controller: Controller,
     plant: Plant | Vessel,
@@ -398,8 +575,6 @@ def simulate_sampled(
         law ``eta_used`` and ``theta``) are recorded per tick in
         ``result.signals``.
     """
-    from scipy.integrate import solve_ivp  # here: importing shiptrack does not import scipy
-
     start = time.perf_counter()
     if (allocator is None) != (thrusters is None):
         raise ValueError("allocator and thrusters: give both (a thruster layout) or neither")
@@ -436,16 +611,13 @@ def simulate_sampled(
     if y.shape != (6,) or not np.all(np.isfinite(y)):
         raise ValueError("eta0 and nu0 must be 3 finite numbers each")
     history = _History(y.copy())
-    cstate = controller.initial_state()
-    ostate = None if observer is None else observer.initial_state()
+    # The force the observer is fed: the controller's expectation of the thrusters (its
+    # command through its own actuator model, averaged over the tick), kept as loop state
+    # (ControlState); never the plant's applied force (an oracle).  Without a model: the
+    # command.
+    control = control_initial(controller, observer)
     applied = np.zeros(3) if actuators is None else actuators.initial_state()
     command = np.zeros(3)
-    # The force the observer is fed: the controller's expectation of the thrusters (its
-    # command through its own actuator model, averaged over the tick), kept as loop state;
-    # never the plant's applied force (an oracle).  Without a model: the command.
-    model = getattr(controller, "actuator_model", None) if observer is not None else None
-    expected = np.zeros(3) if model is None else model.initial_state()
-    observer_force = np.zeros(3)
     if thrusters is not None:
         astate = allocator.initial_state()
         tstate = thrusters.initial_state()
@@ -461,25 +633,8 @@ def simulate_sampled(
     time_sat, time_rate = np.zeros(3), np.zeros(3)
     nfev = 0
     status, message = Status.OK, "reached t_final"
-    report = report_of(controller, cstate)
+    report = report_of(controller, control.controller)
     oreport = None
-
-    def rhs_factory(t_seg0: float, seg, held: Array, hold_time: float):
-        # hold_time lies inside the piece: the random force keeps the piece's own
-        # value up to the piece's end point (where a right-continuous lookup at t
-        # would already give the next hold's value).
-        def rhs(t: float, s: Array) -> Array:
-            eta, nu = s[:3], s[3:]
-            tau = seg(t - t_seg0) if seg is not None else held
-            tau_total = tau + env.force(t, eta, nu, hold_time)
-            nu_dot = plant.acceleration(nu, tau_total, env.current_velocity(t), eta[2])
-            return np.concatenate((rotation(eta[2]) @ nu, nu_dot))
-        return rhs
-
-    def speed_event(t: float, s: Array) -> float:
-        return opts.speed_bound - math.hypot(s[3], s[4])
-
-    speed_event.terminal = True  # type: ignore[attr-defined]
 
     every = max(1, n_ticks // 100)
     for n in range(n_ticks):
@@ -487,23 +642,8 @@ def simulate_sampled(
             progress(n * h, opts.t_final)
         t = n * h
         meas, last = _read_sensors(sensors, reals, last, t, history, y)
-        if observer is not None:
-            estimate, ostate = observer.update(ostate, meas, observer_force, t)
-            oreport = report_of(observer, ostate)
-            u = estimate
-        elif feeds_state:
-            u = Estimate(eta=y[:3].copy(), nu=y[3:].copy())
-        else:
-            u = meas
-        command, cstate = controller.step(cstate, u, t)
-        command = np.asarray(command, dtype=float)
-        report = report_of(controller, cstate)
-        if model is not None and command.shape == (3,):
-            expected_seg = model.segment(expected, command, h)
-            observer_force = expected_seg.mean
-            expected = expected_seg.end
-        else:
-            observer_force = command
+        command, u, control, report, oreport = control_tick(
+            controller, observer, control, meas, t, truth=y if feeds_state else None)
         eta_d = reference.evaluate(t)[0]
         e = tracking_error(y[:3], eta_d)
         rec["t"].append(t)
@@ -563,47 +703,17 @@ def simulate_sampled(
 
         t1 = (n + 1) * h
         if seg is None:
-            cuts = np.zeros(0)
+            pass
         elif tcmd is not None:
-            cuts = seg.kinks + t
             time_sat += h * sat
             energy += seg.energy()
             time_limit += h * thrusters.at_limit(tcmd)
         else:
-            cuts = seg.kinks + t
             time_sat += h * seg.saturated
             time_rate += seg.rate_limited_time
-        inside = (env.breakpoints > t) & (env.breakpoints < t1)
-        cuts = np.concatenate((cuts, env.breakpoints[inside]))
-        edges = np.concatenate(([t], np.unique(cuts), [t1]))
-        failed = None
-        too_fast = False
-        budget = EvaluationBudget(tick_evaluation_budget(h))
-        for a, b in zip(edges[:-1], edges[1:]):
-            if b - a <= 1e-14:
-                continue
-            rhs = budget.counted(rhs_factory(t, seg, command, 0.5 * (a + b)))
-            try:
-                with np.errstate(all="ignore"):
-                    sol = solve_ivp(rhs, (a, b), y, method=opts.method, rtol=opts.rtol,
-                                    atol=opts.atol, dense_output=True, events=speed_event)
-            except BudgetExhausted:
-                nfev += budget.used
-                failed = step_budget_message(t, t1, budget.used)
-                break
-            except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-                failed = f"solver raised {exc!r} on [{a:.6g}, {b:.6g}] s"
-                break
-            nfev += sol.nfev
-            if sol.status == 1:
-                y = sol.y[:, -1]
-                too_fast = True
-                break
-            if sol.status != 0 or not np.all(np.isfinite(sol.y[:, -1])):
-                failed = f"solver failed on [{a:.6g}, {b:.6g}] s: {sol.message}"
-                break
-            history.add(a, b, sol.sol)
-            y = sol.y[:, -1]
+        y, used, failed, too_fast = integrate_hold(plant, env, opts, seg, command, y, t, t1,
+                                                   history)
+        nfev += used
         if failed:
             status, message = Status.SOLVER_FAILED, failed
             break

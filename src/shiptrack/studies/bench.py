@@ -1140,8 +1140,10 @@ def run_bench(quick: bool = False, out: str | None = None, *,
         Path of the JSON file to write.
     log : callable
         Where progress and the table go (default ``print``).
-    only : {None, "realistic", "work-precision", "nmpc"}
+    only : {None, "realistic", "work-precision", "nmpc", "step"}
         ``"realistic"``: the sampled-loop section alone (about 2-4 min).
+        ``"step"``: p50 and p99 latency of one real-time step, compiled and
+        readable (:mod:`shiptrack.studies.step_bench`, about 1 min).
         ``"nmpc"``: the NMPC law's solve time per tick and constraint violations
         at horizons 20 and 40 (:mod:`shiptrack.studies.nmpc_bench`, about 2 min).
         ``"work-precision"``: the single runs, the work-precision sweep
@@ -1159,9 +1161,19 @@ def run_bench(quick: bool = False, out: str | None = None, *,
         ``single``, ``latency``, ``batch``, ``end_to_end``, ``targets``,
         ``table``.
     """
-    if only not in (None, "realistic", "work-precision", "nmpc"):
-        raise ValueError('only must be None, "realistic", "work-precision" or "nmpc", got '
-                         f'{only!r}')
+    if only not in (None, "realistic", "work-precision", "nmpc", "step"):
+        raise ValueError('only must be None, "realistic", "work-precision", "nmpc" or "step", '
+                         f'got {only!r}')
+    if only == "step":  # the real-time step (shiptrack.sim.realtime)
+        from shiptrack.studies.step_bench import run_step_bench
+
+        res = run_step_bench(quick=quick, log=log)
+        log("")
+        log(res["table"])
+        if out is not None:
+            Path(out).write_text(json.dumps({"step": res}, indent=2, default=_json_default))
+            log(f"wrote {out}")
+        return {"step": res, "targets": res["targets"]}
     if only == "nmpc":  # CasADi, no numba
         from shiptrack.studies.nmpc_bench import run_nmpc_bench
 
