@@ -1,0 +1,266 @@
+"""A co-simulation FMU as the plant of the sampled loop (FMI 2.0, through fmpy).
+
+A co-simulation FMU has only ``doStep``, not the acceleration
+(``PlantModel.acceleration``) that the loop's integrators call, so it runs on its
+own loop path, readable only: :func:`simulate_fmu_plant` steps the FMU once per
+controller period, with the command held over the step, and runs the controller
+side with :func:`shiptrack.sim.sampled_loop.control_tick` (the sampled loop's own
+tick: observer, controller, the force the observer is fed).  At each tick ``t_n``:
+
+1. read the FMU's outputs: the pose and velocity ``x, y, psi, u, v, r`` and, when
+   the FMU has them, the measurements ``x_meas, y_meas, psi_meas`` (``r_meas``;
+   NaN: no new sample); without them the controller gets the true position and
+   wrapped heading (ideal sensors, as ``simulate_sampled`` without sensors);
+2. the controller side's tick;
+3. set the inputs ``tau_cmd_u, tau_cmd_v, tau_cmd_r`` and ``doStep(t_n, h)``.
+
+The FMU of any tool fits if its variables have these names (``names=`` maps
+others).  The sea, actuators and sensors are the FMU's business: shiptrack's plant
+FMU (:func:`shiptrack.io.fmu.export_fmu`, ``--block plant``) carries the scenario's,
+and the loop then reproduces ``simulate_sampled`` (``tests/test_fmi.py``).
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from shiptrack.blocks import Measurement, describe
+from shiptrack.model.dynamics import wrap_angle
+from shiptrack.sim.result import Status
+from shiptrack.sim.sampled_loop import SampledResult, control_initial, control_tick
+from shiptrack.world.reference import tracking_error
+
+__all__ = ["simulate_fmu_plant", "simulate_scenario_fmu_plant", "PLANT_NAMES"]
+
+#: The variables the loop reads and writes: role -> FMU variable names.
+PLANT_NAMES: dict[str, tuple[str, ...]] = {
+    "inputs": ("tau_cmd_u", "tau_cmd_v", "tau_cmd_r"),
+    "state": ("x", "y", "psi", "u", "v", "r"),
+    "measurement": ("x_meas", "y_meas", "psi_meas", "r_meas"),
+    "applied": ("tau_u", "tau_v", "tau_r"),
+}
+FMPY_MISSING = "an FMU plant needs fmpy: pip install 'shiptrack[fmi]'"
+
+
+class _CoSimFMU:
+    """An FMI 2.0 co-simulation FMU opened with fmpy, its value references by name."""
+
+    def __init__(self, path: str | Path, instance: str = "plant") -> None:
+        try:
+            from fmpy import extract, read_model_description
+            from fmpy.fmi2 import FMU2Slave
+        except ImportError as exc:
+            raise ImportError(FMPY_MISSING) from exc
+        path = Path(path)
+        if not path.is_file():
+            raise ValueError(f"fmu: {path} is not a file")
+        md = read_model_description(str(path))
+        if md.fmiVersion != "2.0" or md.coSimulation is None:
+            raise ValueError(f"fmu: {path} is not an FMI 2.0 co-simulation FMU "
+                             f"(fmiVersion {md.fmiVersion}, co-simulation: "
+                             f"{md.coSimulation is not None})")
+        self.refs = {v.name: v.valueReference for v in md.modelVariables}
+        self.path = path
+        self._dir = extract(str(path))
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._dir,
+                             modelIdentifier=md.coSimulation.modelIdentifier,
+                             instanceName=instance)
+        self.fmu.instantiate()
+
+    def vrs(self, names: tuple[str, ...]) -> list[int]:
+        return [self.refs[n] for n in names]
+
+    def close(self) -> None:
+        try:
+            self.fmu.terminate()
+            self.fmu.freeInstance()
+        finally:
+            shutil.rmtree(self._dir, ignore_errors=True)
+
+
+def _names(names: Mapping[str, tuple[str, ...]] | None, refs: Mapping[str, int],
+           path: Path) -> dict[str, tuple[str, ...]]:
+    out = {k: tuple(v) for k, v in PLANT_NAMES.items()}
+    for role, given in (names or {}).items():
+        if role not in PLANT_NAMES:
+            raise ValueError(f"names: unknown role {role!r}; valid: {', '.join(PLANT_NAMES)}")
+        if len(given) != len(PLANT_NAMES[role]):
+            raise ValueError(f"names[{role!r}]: give {len(PLANT_NAMES[role])} names, in the "
+                             f"order {PLANT_NAMES[role]}")
+        out[role] = tuple(given)
+    for role in ("inputs", "state"):
+        missing = [n for n in out[role] if n not in refs]
+        if missing:
+            raise ValueError(f"fmu: {path} has no variable {', '.join(missing)} "
+                             f"({role}; map others with names={{{role!r}: ...}})")
+    return out
+
+
+def simulate_fmu_plant(
+    fmu: str | Path, controller: Any, *, observer: Any = None, reference: Any = None,
+    t_final: float = 60.0, divergence_bound: float = 1e4,
+    names: Mapping[str, tuple[str, ...]] | None = None,
+    parameters: Mapping[str, float] | None = None,
+) -> SampledResult:
+    """Run the sampled loop with a co-simulation FMU as the plant (module docstring).
+
+    Parameters
+    ----------
+    fmu : path
+        An FMI 2.0 co-simulation FMU.
+    controller, observer
+        The blocks (:mod:`shiptrack.blocks`); a full-state law without an observer
+        gets the FMU's true state.
+    reference : ReferenceTrajectory, optional
+        What the tracking error is measured against (default ``controller.reference``).
+    t_final : float
+        End time, s; ticks ``n h <= t_final`` with ``h = controller.period``.
+    divergence_bound : float
+        The run ends as ``diverged`` when a position error exceeds this, m.
+    names : mapping, optional
+        The FMU's variable names per role of :data:`PLANT_NAMES`, where they differ.
+    parameters : mapping, optional
+        Real start values to set before initialisation (``{name: value}``).
+
+    Returns
+    -------
+    SampledResult
+        ``engine = "fmu"``; ``tau_env`` and ``current`` are NaN (inside the FMU);
+        ``tau_applied`` is the FMU's ``tau_u, tau_v, tau_r`` when it has them, else
+        the command.  A failed ``doStep`` ends the run as ``solver_failed``.
+    """
+    start = time.perf_counter()
+    h = float(controller.period)
+    if not (math.isfinite(h) and h > 0):
+        raise ValueError(f"controller.period must be a finite time > 0 s, got {h!r}")
+    if not (isinstance(t_final, (int, float)) and math.isfinite(t_final) and t_final > 0):
+        raise ValueError(f"t_final must be a finite number > 0, got {t_final!r}")
+    reference = reference if reference is not None else getattr(controller, "reference", None)
+    if reference is None:
+        raise ValueError("reference: pass the trajectory to track (reference=...)")
+    plant = _CoSimFMU(fmu)
+    try:
+        return _run(plant, controller, observer, reference, h, float(t_final),
+                    float(divergence_bound), names, parameters, start)
+    finally:
+        plant.close()
+
+
+def _run(plant: _CoSimFMU, controller: Any, observer: Any, reference: Any, h: float,
+         t_final: float, divergence_bound: float, names: Any, parameters: Any,
+         start: float) -> SampledResult:
+    from fmpy.fmi1 import FMICallException
+
+    nm = _names(names, plant.refs, plant.path)
+    fmu = plant.fmu
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    for name, value in (parameters or {}).items():
+        if name not in plant.refs:
+            raise ValueError(f"parameters: the FMU has no variable {name!r}")
+        fmu.setReal([plant.refs[name]], [float(value)])
+    fmu.exitInitializationMode()
+    meas_names = tuple(n for n in nm["measurement"] if n in plant.refs)
+    has_meas = all(n in plant.refs for n in nm["measurement"][:3])
+    applied_names = nm["applied"] if all(n in plant.refs for n in nm["applied"]) else ()
+    vr_in, vr_state = plant.vrs(nm["inputs"]), plant.vrs(nm["state"])
+    vr_meas, vr_applied = plant.vrs(meas_names), plant.vrs(applied_names)
+
+    control = control_initial(controller, observer)
+    n_ticks = math.floor(t_final / h * (1 + 1e-12)) + 1
+    rec: dict[str, list] = {k: [] for k in ("t", "eta", "nu", "eta_d", "e", "pos", "hdg",
+                                            "gyro", "cmd", "applied")}
+    status, message = Status.OK, "reached t_final"
+    report = None
+    sig_rec: dict[str, list] = {}
+    for n in range(n_ticks):
+        t = n * h
+        y = np.array(fmu.getReal(vr_state), dtype=float)
+        if has_meas:
+            m = dict(zip(meas_names, fmu.getReal(vr_meas), strict=True))
+            x_m, y_m, p_m = (m[k] for k in nm["measurement"][:3])
+            r_m = m.get(nm["measurement"][3], math.nan)
+            pos = (np.array([x_m, y_m]) if math.isfinite(x_m) and math.isfinite(y_m)
+                   else None)
+            meas = Measurement(pos, p_m if math.isfinite(p_m) else None,
+                               r_m if math.isfinite(r_m) else None)
+        else:
+            meas = Measurement(y[:2].copy(), float(wrap_angle(y[2])), None)
+        command, _, control, report, oreport = control_tick(controller, observer, control,
+                                                            meas, t, truth=y)
+        eta_d = reference.evaluate(t)[0]
+        rec["t"].append(t)
+        rec["eta"].append(y[:3])
+        rec["nu"].append(y[3:])
+        rec["eta_d"].append(eta_d)
+        rec["e"].append(tracking_error(y[:3], eta_d))
+        rec["pos"].append(np.full(2, np.nan) if meas.position is None else meas.position)
+        rec["hdg"].append(np.nan if meas.heading is None else meas.heading)
+        rec["gyro"].append(np.nan if meas.yaw_rate is None else meas.yaw_rate)
+        rec["cmd"].append(command)
+        for key, value in ({} if report is None else report.signals).items():
+            sig_rec.setdefault(key, []).append(np.array(value, dtype=float))
+        rec["applied"].append(np.array(fmu.getReal(vr_applied)) if vr_applied
+                              else np.array(command, dtype=float))
+        ending = next((r for r in (oreport, report) if r is not None and r.ends_run), None)
+        if ending is not None:
+            status, message = Status(ending.status), ending.message
+            break
+        if command.shape != (3,):
+            status, message = Status.DIVERGED, (f"controller returned a command of shape "
+                                                f"{command.shape} at t = {t:.6g} s")
+            break
+        if np.max(np.abs(y[:2] - eta_d[:2])) > divergence_bound:
+            status, message = Status.DIVERGED, (f"diverged at t = {t:.6g} s: position error "
+                                                f"exceeded {divergence_bound:g} m")
+            break
+        if n == n_ticks - 1:
+            break
+        fmu.setReal(vr_in, [float(c) for c in command])
+        try:
+            fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        except FMICallException as exc:
+            status, message = Status.SOLVER_FAILED, (f"the FMU's doStep failed on "
+                                                     f"[{t:.6g}, {t + h:.6g}] s: {exc}")
+            break
+    n_rec = len(rec["t"])
+    arr = {k: np.array(v, dtype=float) for k, v in rec.items()}
+    about = describe(controller)
+    stats = {k: v for k, v in about.items() if k != "type"}
+    stats.update(n_ticks=n_rec, period=h, engine="fmu", plant=str(plant.path.name),
+                 controller=about, sensors=["fmu"] if has_meas else [],
+                 **({} if report is None else dict(report.counters)))
+    if observer is not None:
+        stats["observer"] = describe(observer)
+    signals = {k: np.array(v) for k, v in sig_rec.items() if len(v) == n_rec}
+    nan3 = np.full((n_rec, 3), np.nan)
+    return SampledResult(
+        t=arr["t"], eta=arr["eta"], nu=arr["nu"], eta_d=arr["eta_d"], e=arr["e"],
+        position_measured=arr["pos"], heading_measured=arr["hdg"],
+        yaw_rate_measured=arr["gyro"], eta_used=signals.get("eta_used", nan3),
+        theta=signals.get("theta", nan3.copy()),
+        tau_command=arr["cmd"], tau_applied=arr["applied"], tau_env=nan3.copy(),
+        current=np.full((n_rec, 2), np.nan), saturated=np.zeros((n_rec, 3), bool),
+        status=status, message=message, stats=stats, wall_time=time.perf_counter() - start,
+        signals=signals,
+    )
+
+
+def simulate_scenario_fmu_plant(scenario: Any, fmu: str | Path, **kwargs: Any) -> SampledResult:
+    """:func:`simulate_fmu_plant` with a sampled scenario's controller, observer,
+    reference and ``t_final`` (the FMU replaces its plant, sea, actuators and sensors)."""
+    setup = getattr(scenario, "sampled", None)
+    if setup is None:
+        raise ValueError("scenario: an FMU plant runs in the sampled loop; set "
+                         "simulation.loop = \"sampled\"")
+    kwargs.setdefault("t_final", setup.options.t_final)
+    kwargs.setdefault("divergence_bound", setup.options.divergence_bound)
+    return simulate_fmu_plant(fmu, setup.controller, observer=setup.observer,
+                              reference=scenario.reference, **kwargs)
