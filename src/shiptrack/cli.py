@@ -115,6 +115,21 @@ def _build_parser() -> argparse.ArgumentParser:
             "About 12 s for the continuous loop and 20-30 s for the sampled-data loop, once "
             "per install; otherwise the first run that needs it compiles it in the "
             "foreground. Also repairs a corrupt cache.")
+    fmu = command(
+        "export-fmu", "write a scenario's plant or controller as an FMI 2.0 co-simulation FMU",
+        "--block controller: the controller with its observer (inputs the measured position "
+        "and heading and the reference, output the commanded tau, parameters the gains); "
+        "--block plant: the vessel with its environment, actuators and sensors (input tau, "
+        "outputs eta, nu and the measurements).  The FMU runs its Python in the host: it "
+        "needs a host that can start Python with shiptrack installed (fmpy, Python "
+        "masters), not a pure C host (docs/fmi.md).  Needs the fmi extra.",
+    )
+    fmu.add_argument("scenario", help="built-in name (see 'shiptrack scenarios') or a .toml path")
+    fmu.add_argument("--block", choices=("controller", "plant"), required=True,
+                     help="what the FMU holds")
+    fmu.add_argument("--out", type=Path, required=True, help="the .fmu file to write")
+    fmu.add_argument("--set", dest="overrides", action="append", default=[],
+                     metavar="KEY=VALUE", help="override a scenario key (as for run)")
     command("scenarios", "list the built-in scenarios with their descriptions")
     show = command("show", "print a built-in scenario's TOML",
                    "Save it to a file, edit it, and run it with 'shiptrack run FILE'.")
@@ -515,6 +530,8 @@ def main(argv: list[str] | None = None) -> int:
             from shiptrack.studies.design import main_design
 
             return main_design(args)
+        if args.command == "export-fmu":
+            return _export_fmu(args)
         if args.command == "scenarios":
             for name in builtin_names():
                 sc = load_scenario(name)
@@ -534,6 +551,26 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_ENVIRONMENT
     except Exception as exc:  # a bug: one line here, the traceback in a log file
         return _internal_error(exc, getattr(args, "verbose", False))
+
+
+def _export_fmu(args: argparse.Namespace) -> int:
+    """``shiptrack export-fmu``: build the FMU, print where it is and how long it took."""
+    from shiptrack.io.fmu import FMI_MISSING, export_fmu
+    from shiptrack.io.schema import ScenarioError
+
+    if args.out.suffix != ".fmu":
+        raise ScenarioError("--out", f"must name a .fmu file, got {str(args.out)!r}")
+    start = time.perf_counter()
+    try:
+        path = export_fmu(args.scenario, args.block, args.out, args.overrides)
+    except ImportError:
+        print(f"shiptrack: error: {FMI_MISSING}", file=sys.stderr)
+        return EXIT_ENVIRONMENT
+    except ValueError as exc:
+        print(f"shiptrack: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    print(f"wrote {path} ({args.block}, {time.perf_counter() - start:.2f} s)")
+    return EXIT_OK
 
 
 def _log_dir() -> Path:
