@@ -145,8 +145,8 @@ def export_fmu(source: str | Path, block: str, out: str | Path,
         from pythonfmu import FmuBuilder
     except ImportError as exc:
         raise ImportError(FMI_MISSING) from exc
-    import shiptrack
     from shiptrack.io.fmu_slaves import CONFIG_FILE, HOST_NOTE, SCENARIO_FILE
+    from shiptrack.provenance import version
 
     extra = {k: _plain(v) for k, v in _overrides(overrides).items()}
     if str(source) in builtin_names():
@@ -169,7 +169,7 @@ def export_fmu(source: str | Path, block: str, out: str | Path,
         "gyro": setup.sensors.gyro is not None,
         "gains": [[key, index, unit, doc, float(flat[key] if index is None else flat[key][index])]
                   for key, index, unit, doc in gain_keys(flat)] if block == "controller" else [],
-        "shiptrack_version": shiptrack.__version__,
+        "shiptrack_version": version(),
         "description": (f"shiptrack {block} of scenario {scenario.name}: {what}. "
                         f"Step it at the controller period {setup.controller.period:g} s. "
                         + HOST_NOTE),
