@@ -141,3 +141,12 @@ def test_step_bench_reports_percentiles(monkeypatch):
         assert r["steps"] == 300
     assert list(res["targets"]) == ["step p99 < 5 us (atan + filter, compiled)"]
     assert "| atan + filter | compiled |" in res["table"]
+
+
+def test_the_ctypes_fallback_gives_the_same_commands(atan_run, monkeypatch):
+    sc, run = atan_run
+    fast = realtime_step(sc, engine="compiled")
+    monkeypatch.setitem(__import__("sys").modules, "cffi", None)  # import cffi fails
+    slow = realtime_step(sc, engine="compiled")
+    assert slow.caller == "ctypes"
+    assert np.array_equal(_replay(slow, run), _replay(fast, run))

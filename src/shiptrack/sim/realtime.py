@@ -21,8 +21,8 @@ gives its commands again:
 - :class:`CompiledStep` calls the compiled sampled loop's tick for the pair (the
   numba C callback that :mod:`shiptrack.sim.compiled.generated` writes from
   :mod:`shiptrack.sim.compiled.sampled_driver`: the same kernels as
-  ``simulate_sampled_compiled``) through ``ctypes`` on arrays allocated once at
-  construction.  A step writes the measurement into those arrays, calls the tick
+  ``simulate_sampled_compiled``) through ``cffi`` (else ``ctypes``) on arrays
+  allocated once at construction.  A step writes the measurement into those arrays, calls the tick
   and returns a view of the command: no array is allocated per step (the view is
   the same object every step and is overwritten by the next one: copy it to keep
   it).
@@ -72,6 +72,39 @@ def _check_blocks(controller: Any, observer: Any) -> None:
         raise ValueError(f"observer: the full-state controller {type(controller).__name__} "
                          "needs an observer to run against a live source (it gets "
                          "measurements, not the true state)")
+
+
+_TICK_C = ("int64_t(*)(double, double*, double*, int64_t, double*, int64_t, double*, "
+           "double*, int64_t, double*, double*, int64_t, double*, int64_t)")
+
+
+def _caller(address: int, pointers: tuple[int, ...], sizes: tuple[int, ...]):
+    """The compiled tick at ``address`` as a Python callable, and its fixed arguments.
+
+    ``cffi`` where it is installed (about 1.3 us a call here), else ``ctypes`` with
+    plain addresses (about 2.1 us: ctypes converts ints faster than typed pointers).
+    Returns ``(function, arguments after t, "cffi" or "ctypes", what keeps them valid)``.
+    """
+    p, cpar, opar, cs, csn, ob, obn, io = pointers
+    ncp, nop, ncs, nos, cstatus = sizes
+    try:
+        import cffi
+    except ImportError:
+        cffi = None
+    if cffi is not None:
+        ffi = cffi.FFI()
+        function = ffi.cast(_TICK_C, address)
+        ptr = [ffi.cast("double*", a) for a in pointers]
+        args = (ptr[0], ptr[1], ncp, ptr[2], nop, ptr[3], ptr[4], ncs, ptr[5], ptr[6], nos,
+                ptr[7], cstatus)
+        return function, args, "cffi", ffi
+    import ctypes
+
+    vp, i64 = ctypes.c_void_p, ctypes.c_int64
+    proto = ctypes.CFUNCTYPE(i64, ctypes.c_double, vp, vp, i64, vp, i64, vp, vp, i64, vp, vp,
+                             i64, vp, i64)
+    return proto(address), (p, cpar, ncp, opar, nop, cs, csn, ncs, ob, obn, nos, io,
+                            cstatus), "ctypes", None
 
 
 class ReadableStep:
@@ -142,7 +175,8 @@ class CompiledStep:
     """The controller and observer stepped one tick at a time on their compiled forms.
 
     The compiled sampled loop's tick for the pair (see the module docstring), called
-    through ``ctypes`` on arrays allocated here: :meth:`step` allocates no array.
+    through ``cffi`` where it is installed, else ``ctypes`` (:attr:`caller` says
+    which), on arrays allocated here: :meth:`step` allocates no array.
 
     Parameters
     ----------
@@ -158,8 +192,6 @@ class CompiledStep:
     """
 
     def __init__(self, controller: Any, observer: Any = None) -> None:
-        import ctypes
-
         from shiptrack.sim.compiled import sampled as cs
         from shiptrack.sim.compiled import sampled_kernels as k
         from shiptrack.sim.compiled.cache import ensure_fresh
@@ -183,20 +215,19 @@ class CompiledStep:
         self._ob_next = np.empty_like(self._ob)
         self._io = np.zeros(k.N_IO)
         self._k = k
-        # Plain addresses and a prototype of c_void_p arguments: ctypes converts ints
-        # faster than typed pointers (about 1 us a call of the 3-4 us a call costs here).
-        vp, i64 = ctypes.c_void_p, ctypes.c_int64
-        proto = ctypes.CFUNCTYPE(i64, ctypes.c_double, vp, vp, i64, vp, i64, vp, vp, i64, vp,
-                                 vp, i64, vp, i64)
-        self._tick = proto(driver(*pack["pair"]).tick.address)
-        self._args = (
-            self._p.ctypes.data,
-            pack["cpar"].ctypes.data, pack["cpar"].size,
-            pack["opar"].ctypes.data, pack["opar"].size,
-            self._cs.ctypes.data, self._cs_next.ctypes.data, self._cs.size,
-            self._ob.ctypes.data, self._ob_next.ctypes.data, self._ob.size,
-            self._io.ctypes.data, int(pack["blk"][k.B_CSTATUS]),
-        )
+        address = driver(*pack["pair"]).tick.address
+        arrays = (self._p, pack["cpar"], pack["opar"], self._cs, self._cs_next, self._ob,
+                  self._ob_next, self._io)
+        p, cpar, opar, cs_, csn, ob, obn, io = (a.ctypes.data for a in arrays)
+        sizes = (pack["cpar"].size, pack["opar"].size, self._cs.size, self._ob.size,
+                 int(pack["blk"][k.B_CSTATUS]))
+        self._tick, self._args, self.caller, self._keep = _caller(
+            address, (p, cpar, opar, cs_, csn, ob, obn, io), sizes)
+        # the measurement goes in through cffi's pointer where there is one (an item
+        # assignment on it is cheaper than numpy's); the same memory as self._io
+        if k.IO_MEAS != 0:
+            raise RuntimeError("the tick's measurement must open its io array (IO_MEAS = 0)")
+        self._in = self._args[-2] if self.caller == "cffi" else self._io
         self._command = self._io[k.IO_CMD:k.IO_CMD + 3]
         self._estimate = self._io[k.IO_EST:k.IO_EST + 6]
         self.reset()
@@ -237,7 +268,7 @@ class CompiledStep:
             A view of the command ``[tau_u, tau_v, tau_r]`` (N, N, N m), the same array
             every step, overwritten by the next one.
         """
-        io = self._io
+        io = self._in  # the tick's measurement [x, y, psi, r] (a cffi pointer or the array)
         io[0] = measurement[0]
         io[1] = measurement[1]
         io[2] = measurement[2]
