@@ -179,18 +179,23 @@ def test_the_gain_parameter_reaches_the_law(fmus):
     state = law.initial_state()
     from shiptrack.blocks import Measurement
 
+    nan = float("nan")
+    samples = ([-0.49, 0.31, 0.21], [nan, nan, 0.22], [-0.46, 0.33, nan], [-0.45, 0.33, 0.23])
     try:
-        for n, m in enumerate(([-0.49, 0.31, 0.21], [-0.47, 0.32, 0.22])):
+        for n, m in enumerate(samples):  # with dropouts: NaN in, None to the law
             t = 0.1 * n
             ctrl.set(["x_meas", "y_meas", "psi_meas"], m)
             ctrl.set(REF, np.concatenate(sc.reference.evaluate(t)))
             ctrl.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=0.1)
-            expected, state = law.step(state, Measurement(np.array(m[:2]), m[2]), t)
+            pos = None if np.isnan(m[0]) else np.array(m[:2])
+            hdg = None if np.isnan(m[2]) else m[2]
+            expected, state = law.step(state, Measurement(pos, hdg), t)
             got = ctrl.get(["tau_cmd_u", "tau_cmd_v", "tau_cmd_r"])
             assert np.allclose(got, expected, rtol=1e-12, atol=0)
     finally:
         ctrl.close()
-    assert law.k2 == k2
+    assert law.k2 == k2 and law.dropout_policy == "predict"  # reads the last tick's reference
+    assert state.n_position_missing == 1 and state.n_heading_missing == 1
 
 
 def test_bad_input_is_refused(fmus, tmp_path):
