@@ -115,6 +115,21 @@ def _build_parser() -> argparse.ArgumentParser:
             "About 12 s for the continuous loop and 20-30 s for the sampled-data loop, once "
             "per install; otherwise the first run that needs it compiles it in the "
             "foreground. Also repairs a corrupt cache.")
+    fmu = command(
+        "export-fmu", "write a scenario's plant or controller as an FMI 2.0 co-simulation FMU",
+        "--block controller: the controller with its observer (inputs the measured position "
+        "and heading and the reference, output the commanded tau, parameters the gains); "
+        "--block plant: the vessel with its environment, actuators and sensors (input tau, "
+        "outputs eta, nu and the measurements).  The FMU runs its Python in the host: it "
+        "needs a host that can start Python with shiptrack installed (fmpy, Python "
+        "masters), not a pure C host (docs/fmi.md).  Needs the fmi extra.",
+    )
+    fmu.add_argument("scenario", help="built-in name (see 'shiptrack scenarios') or a .toml path")
+    fmu.add_argument("--block", choices=("controller", "plant"), required=True,
+                     help="what the FMU holds")
+    fmu.add_argument("--out", type=Path, required=True, help="the .fmu file to write")
+    fmu.add_argument("--set", dest="overrides", action="append", default=[],
+                     metavar="KEY=VALUE", help="override a scenario key (as for run)")
     command("scenarios", "list the built-in scenarios with their descriptions")
     show = command("show", "print a built-in scenario's TOML",
                    "Save it to a file, edit it, and run it with 'shiptrack run FILE'.")
@@ -130,12 +145,16 @@ def _build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--check", action="store_true",
                        help="exit 1 when a target is missed (each is printed [met] or "
                        "[NOT met]); without it the exit is 0 once the figures are printed")
-    bench.add_argument("--only", choices=("realistic", "work-precision", "nmpc"), default=None,
+    bench.add_argument("--only", choices=("realistic", "work-precision", "nmpc", "step"),
+                       default=None,
                        help="run one section: realistic = the sampled-data loop, readable "
                        "against compiled, and its batches (about 3 min); work-precision = "
                        "error against time for the fast path, C/CVODE and scipy over rtol "
                        "1e-6..1e-12; nmpc = the NMPC law's solve time per tick and "
-                       "constraint violations at horizons 20 and 40 (the mpc extra)")
+                       "constraint violations at horizons 20 and 40 (the mpc extra); "
+                       "step = p50 and p99 latency of one real-time step "
+                       "(shiptrack.sim.realtime), compiled "
+                       "and readable, for atan + filter, EKF + PD and EKF + NMPC")
     rob = command("robustness",
                   "measure the k2 trade-off: noise, disturbance, saturation, model error",
                   "Runs the sweep specs shipped in shiptrack/sweeps/robustness-*.toml "
@@ -654,6 +673,8 @@ def main(argv: list[str] | None = None) -> int:
             from shiptrack.studies.design import main_design
 
             return main_design(args)
+        if args.command == "export-fmu":
+            return _export_fmu(args)
         if args.command == "scenarios":
             for name in builtin_names():
                 sc = load_scenario(name)
@@ -673,6 +694,26 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_ENVIRONMENT
     except Exception as exc:  # a bug: one line here, the traceback in a log file
         return _internal_error(exc, getattr(args, "verbose", False))
+
+
+def _export_fmu(args: argparse.Namespace) -> int:
+    """``shiptrack export-fmu``: build the FMU, print where it is and how long it took."""
+    from shiptrack.io.fmu import FMI_MISSING, export_fmu
+    from shiptrack.io.schema import ScenarioError
+
+    if args.out.suffix != ".fmu":
+        raise ScenarioError("--out", f"must name a .fmu file, got {str(args.out)!r}")
+    start = time.perf_counter()
+    try:
+        path = export_fmu(args.scenario, args.block, args.out, args.overrides)
+    except ImportError:
+        print(f"shiptrack: error: {FMI_MISSING}", file=sys.stderr)
+        return EXIT_ENVIRONMENT
+    except ValueError as exc:
+        print(f"shiptrack: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    print(f"wrote {path} ({args.block}, {time.perf_counter() - start:.2f} s)")
+    return EXIT_OK
 
 
 def _log_dir() -> Path:
