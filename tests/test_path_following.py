@@ -103,3 +103,26 @@ def test_bad_waypoints_are_refused(vessel):
         PathFollowing([[0, 0], [0, 0], [1, 1]], SPEED, LineOfSight(), vessel.M, vessel.D, 0.5)
     with pytest.raises(ValueError, match="speed"):
         PathFollowing(WAYPOINTS, -1.0, LineOfSight(), vessel.M, vessel.D, 0.5)
+
+
+@pytest.mark.parametrize("kind", ["los", "ilos", "alos"])
+def test_compiled_form_matches_the_readable_block(vessel, kind):
+    """The compiled loop runs PathFollowing's compiled form (sim/compiled/blocks/los.py)."""
+    from shiptrack.sim.compiled.sampled import simulate_sampled_compiled
+
+    law = LineOfSight(kind, lookahead=40.0, kappa=0.4, gamma=0.0004)
+    controller = PathFollowing(
+        [[0.0, 0.0], [400.0, 0.0], [400.0, 300.0], [0.0, 300.0]], SPEED, law, vessel.M,
+        vessel.D, period=0.5, radius=30.0, heading_bandwidth=0.2, speed_bandwidth=0.1,
+        reference=Line(np.zeros(3), np.array([SPEED, 0.0, 0.0])))
+    env = Environment(current=ConstantCurrent(speed=0.4, direction=math.pi / 3))
+    args = (controller, vessel, [0.0, 30.0, 0.0], [SPEED, 0.0, 0.0])
+    kw = {"environment": env, "options": LoopOptions(t_final=400.0, rtol=1e-8, atol=1e-8)}
+    readable = simulate_sampled(*args, **kw)
+    compiled = simulate_sampled_compiled(*args, **kw)
+    assert readable.status == compiled.status == "ok"
+    assert readable.signals["leg"][-1] >= 2            # it turned two corners
+    assert np.max(np.abs(readable.eta[:, :2] - compiled.eta[:, :2])) < 1e-6
+    assert np.max(np.abs(readable.signals["leg"] - compiled.signals["leg"])) == 0
+    assert readable.signals["cross_track_error"] == pytest.approx(
+        compiled.signals["cross_track_error"], abs=1e-6)

@@ -6,7 +6,8 @@ Each module holds one block's compiled form beside the names of its readable for
 ``PDFeedForward``, ``PIDFeedForward``, ``Backstepping``),
 :mod:`~shiptrack.sim.compiled.blocks.passive`, :mod:`~shiptrack.sim.compiled.blocks.ekf`,
 :mod:`~shiptrack.sim.compiled.blocks.highgain` (the observers of
-:mod:`shiptrack.control.observers`), :mod:`~shiptrack.sim.compiled.blocks.qp_allocation`
+:mod:`shiptrack.control.observers`), :mod:`~shiptrack.sim.compiled.blocks.los` (LOS path
+following, :class:`shiptrack.control.path_following.PathFollowing`), :mod:`~shiptrack.sim.compiled.blocks.qp_allocation`
 and :mod:`~shiptrack.sim.compiled.blocks.pinv_allocation` (the allocators of
 :mod:`shiptrack.control.allocators`: ``step(state, tau, t, params, out_command,
 out_state)``, the controller's signature with the demand as input and thrusts and
@@ -42,6 +43,7 @@ BUILTIN: dict[tuple[str, str], tuple[str, tuple[Any, ...]]] = {
     ("shiptrack.control.observers", "HighGainObserver"): ("highgain", ()),
     ("shiptrack.control.allocators", "QPAllocation"): ("qp_allocation", ()),
     ("shiptrack.control.allocators", "PseudoInverseAllocation"): ("pinv_allocation", ()),
+    ("shiptrack.control.path_following", "PathFollowing"): ("los", ()),
 }
 #: The full-state laws ``SampledFullState`` runs: law class name -> kind of ``fullstate``.
 FULLSTATE_LAWS = {"PDFeedForward": "pd", "PIDFeedForward": "pid", "Backstepping": "backstepping"}
