@@ -687,7 +687,60 @@ def _vessel(cfg: dict[str, Any], given: set[str]) -> tuple[Vessel, Any, bool]:
     return vessel, record, bool(changed)
 
 
+def _mission(cfg: dict[str, Any], given: set[str]) -> Reference:
+    """The reference of a ``[mission]`` table (docs/missions.md), built offline."""
+    from shiptrack.io.schema import MISSION_KEYS
+    from shiptrack.world.mission import (
+        MissionError,
+        path_reference,
+        plan_path,
+        setpoint_reference,
+    )
+
+    clash = sorted(k for k in given if k.startswith("reference."))
+    if clash:
+        raise ScenarioError(clash[0], "a scenario with a [mission] has the mission as its "
+                            "reference; give [mission] or [reference], not both")
+    kind = cfg["mission.type"]
+    for key in sorted(given):
+        section, name = key.split(".", 1)
+        if section == "mission" and name not in (
+                "type", "waypoints", "arrival_radius", "arrival_heading") and (
+                name not in MISSION_KEYS[kind]):
+            raise ScenarioError(key, f'not used by mission.type = "{kind}" (it takes '
+                                f"{', '.join(sorted(MISSION_KEYS[kind]))})")
+    points = cfg["mission.waypoints"]
+    if "mission.waypoints" not in given or len(points) < 2:
+        raise ScenarioError("mission.waypoints", "a mission needs at least 2 waypoints, e.g. "
+                            "waypoints = [[0.0, 0.0], [100.0, 0.0]]")
+    t_final = float(cfg["simulation.t_final"])
+    try:
+        if kind == "path":
+            if any(len(p) == 3 for p in points):
+                raise ScenarioError("mission.waypoints", 'a path\'s heading follows the path; '
+                                    'headings [x, y, psi] are for mission.type = "setpoints"')
+            plan = plan_path([p[:2] for p in points], cfg["mission.speed"],
+                             cfg["mission.accel"], cfg["mission.lateral_accel"],
+                             cfg["mission.turn_radius"])
+            return path_reference(plan, t_final)
+        sp, psi = [], 0.0
+        for i, p in enumerate(points):
+            if i and p[:2] == points[i - 1][:2] and (len(p) < 3 or p[2] == sp[-1][2]):
+                raise ScenarioError("mission.waypoints", f"set-points {i - 1} and {i} are "
+                                    "the same pose; give distinct consecutive set-points")
+            psi = p[2] if len(p) == 3 else psi
+            sp.append([p[0], p[1], psi])
+        speed, accel = cfg["mission.speed"], cfg["mission.accel"]
+        return setpoint_reference(sp, cfg["mission.hold"], t_final, cfg["mission.bandwidth"],
+                                  cfg["mission.damping"], [speed, speed, cfg["mission.yaw_rate"]],
+                                  [accel, accel, cfg["mission.yaw_accel"]])
+    except MissionError as exc:
+        raise ScenarioError(exc.key, exc.problem) from None
+
+
 def _reference(cfg: dict[str, Any], given: set[str]) -> Reference:
+    if any(k.startswith("mission.") for k in given):
+        return _mission(cfg, given)
     kind = cfg["reference.type"]
     for key in sorted(given):
         section, name = key.split(".", 1)

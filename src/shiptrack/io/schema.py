@@ -48,6 +48,9 @@ MAX_SENSOR_SAMPLES = 1_000_000
 #: Most sea-state component evaluations, (wave + gust components) x (ticks + sensor
 #: samples), a lower bound of the integrator's right-hand-side calls.
 MAX_SEA_WORK = 500_000_000
+#: Fewest and most waypoints of ``mission.waypoints``.
+MIN_WAYPOINTS = 2
+MAX_WAYPOINTS = 1000
 #: Components of the sea state the scenario layer builds (Waves and Wind defaults).
 WAVE_COMPONENTS = 100
 GUST_COMPONENTS = 200
@@ -70,7 +73,8 @@ PLAUSIBLE_GAIN = 1e15           # 1/s, |controller.k2| (eq 18's printed example 
 PLAUSIBILITY: tuple[tuple[str, str, str, str], ...] = (
     ("pose", "`abs(x)`, `abs(y)`; `abs(psi)`",
      f"{PLAUSIBLE_POSITION:g} m; {PLAUSIBLE_HEADING:g} rad",
-     "`initial.eta`, `reference.amplitude`, `reference.offset`, `reference.start`"),
+     "`initial.eta`, `reference.amplitude`, `reference.offset`, `reference.start`, "
+     "`mission.waypoints`"),
     ("velocity", "`abs(u)`, `abs(v)`; `abs(r)`",
      f"{PLAUSIBLE_SPEED:g} m/s; {PLAUSIBLE_YAW_RATE:g} rad/s",
      "`initial.nu` (and `hypot(u, v)` below the sampled loop's speed bound), "
@@ -215,6 +219,7 @@ class Key:
             "vec3s": "a number or a list of 3 numbers",
             "mat3": "a list of 3 numbers or a 3x3 nested list",
             "bool": "true or false",
+            "points": f"a list of {MIN_WAYPOINTS} to {MAX_WAYPOINTS} points [x, y] or [x, y, psi]",
         }[self.kind]
         if self.low is not None:
             what += f" {'>' if self.strict else '>='} {self.low:g}"
@@ -226,6 +231,8 @@ class Key:
                      " of magnitude <= [" + ", ".join(f"{b:g}" for b in bound) + "]")
         if self.kind not in ("str", "bool"):
             what += " (inf allowed)" if self.allow_inf else " (finite)"
+        if self.kind == "points":
+            what += f" of magnitude <= {PLAUSIBLE_POSITION:g} m (psi <= {PLAUSIBLE_HEADING:g} rad)"
         return what + (f", in {self.unit}" if self.unit else "")
 
 
@@ -238,6 +245,13 @@ _VELOCITY = (PLAUSIBLE_SPEED, PLAUSIBLE_SPEED, PLAUSIBLE_YAW_RATE)
 
 
 REFERENCE_TYPES = ("paper", "sinusoid", "line")
+#: The kinds of ``mission.type`` (docs/missions.md).
+MISSION_TYPES = ("path", "setpoints")
+#: The ``mission.*`` keys each kind reads (every kind reads type, waypoints, arrival_*).
+MISSION_KEYS = {
+    "path": {"speed", "accel", "lateral_accel", "turn_radius"},
+    "setpoints": {"hold", "bandwidth", "damping", "speed", "accel", "yaw_rate", "yaw_accel"},
+}
 CONTROLLER_TYPES = ("atan", "pd", "backstepping", "pid", "nmpc")
 #: QP solvers of controller.type = "nmpc" (bundled with CasADi).
 NMPC_QP_SOLVERS = ("hpipm", "qrqp")
@@ -307,6 +321,48 @@ KEYS: dict[str, Key] = {
            abs_max=_POSE),
         _k("reference.velocity", "vec3", [0.0, 0.0, 0.0], "m/s, m/s, rad/s",
            "Line velocity, earth frame.", abs_max=_VELOCITY),
+        _k("mission.type", "str", "path", "",
+           'A mission replaces [reference] (docs/missions.md): "path": a smooth path through '
+           "the waypoints (straight legs, curvature-bump turns) flown at a speed profile, "
+           'heading along the path; "setpoints": DP set-points (x, y, psi) each held for '
+           "mission.hold, smoothed by a third-order reference model.", choices=MISSION_TYPES),
+        _k("mission.waypoints", "points", [], "m, m, rad",
+           "Waypoints [x, y] (path) or set-points [x, y, psi] (setpoints; a missing psi keeps "
+           "the previous one, the first 0). Any mission key makes the mission the reference.",
+           abs_max=_POSE),
+        _k("mission.speed", "float", 2.0, "m/s",
+           "path: cruise speed; setpoints: velocity limit of the reference model in x and y.",
+           low=0.0, strict=True, high=PLAUSIBLE_SPEED),
+        _k("mission.accel", "float", 0.05, "m/s^2",
+           "path: longitudinal acceleration limit; setpoints: acceleration limit in x and y.",
+           low=0.0, strict=True, high=PLAUSIBLE_ACCELERATION),
+        _k("mission.lateral_accel", "float", 0.1, "m/s^2",
+           "path: lateral acceleration limit U^2 kappa; the turns are flown at "
+           "min(speed, sqrt(lateral_accel turn_radius)).", low=0.0, strict=True,
+           high=PLAUSIBLE_ACCELERATION),
+        _k("mission.turn_radius", "float", 50.0, "m",
+           "path: smallest radius of curvature of a turn (at its middle); a turn through "
+           "delta needs about delta turn_radius of each leg (docs/missions.md).",
+           low=0.0, strict=True, high=PLAUSIBLE_POSITION),
+        _k("mission.hold", "float", 120.0, "s",
+           "setpoints: time each set-point is commanded before the next.", low=0.0,
+           strict=True, high=T_FINAL_MAX),
+        _k("mission.bandwidth", "float", 0.1, "rad/s",
+           "setpoints: natural frequency w of the reference model.", low=0.0, strict=True,
+           high=10.0),
+        _k("mission.damping", "float", 1.0, "",
+           "setpoints: damping ratio zeta of the reference model.", low=0.3, high=3.0),
+        _k("mission.yaw_rate", "float", 0.05, "rad/s",
+           "setpoints: yaw-rate limit of the reference model.", low=0.0, strict=True,
+           high=PLAUSIBLE_YAW_RATE),
+        _k("mission.yaw_accel", "float", 0.005, "rad/s^2",
+           "setpoints: yaw-acceleration limit of the reference model.", low=0.0, strict=True,
+           high=PLAUSIBLE_ACCELERATION),
+        _k("mission.arrival_radius", "float", 1.0, "m",
+           "Band of the mission metrics: a set-point (or the last waypoint) is reached when "
+           "the position error is within it.", low=0.0, strict=True),
+        _k("mission.arrival_heading", "float", 0.0349066, "rad",
+           "Heading band of the mission metrics (2 degrees).", low=0.0, strict=True),
         _k("controller.k2", "float", -3e6, "1/s (scalar gain of eq 17)",
            "Gain, k = C_f^-1 k2. Must be < 0 to converge; >= 0 is accepted to "
            "show the paper's sign erratum.", abs_max=PLAUSIBLE_GAIN),
@@ -579,6 +635,8 @@ def check_value(key: Key, value: Any) -> Any:
         return value
     if key.kind in ("float", "int"):
         return _number(key, value)
+    if key.kind == "points":
+        return _points(key, value)
     if key.kind == "vec3s" and not isinstance(value, list):
         return _plausible(key, [float(_number(key, value))] * 3)
     if key.kind == "mat3" and isinstance(value, list) and value and all(
@@ -591,6 +649,32 @@ def check_value(key: Key, value: Any) -> Any:
     if not isinstance(value, list) or len(value) != 3:
         raise _bad(key, value)
     return _plausible(key, [float(_number(key, v)) for v in value])
+
+
+def _points(key: Key, value: Any) -> list[list[float]]:
+    """A list of points ``[x, y]`` or ``[x, y, psi]`` (``mission.waypoints``), checked."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if not isinstance(value, (list, tuple)):
+        raise _bad(key, value)
+    if not MIN_WAYPOINTS <= len(value) <= MAX_WAYPOINTS:
+        raise ScenarioError(key.name, f"{len(value)} points; expected {key.valid()}")
+    probe = Key(key.name, "float", None, key.unit, "")
+    out = []
+    for i, point in enumerate(value):
+        point = plain(point)
+        if not isinstance(point, list) or len(point) not in (2, 3):
+            raise ScenarioError(key.name, f"point {i} is {show(point)}; expected "
+                                f"{key.valid()}")
+        numbers = [float(_number(probe, v)) for v in point]
+        for j, v in enumerate(numbers):
+            bound = PLAUSIBLE_HEADING if j == 2 else PLAUSIBLE_POSITION
+            if abs(v) > bound:
+                raise ScenarioError(key.name, f"point {i} component {j} = {v:.6g} is past the "
+                                    f"plausible magnitude {bound:g} (docs/scenarios.md, "
+                                    "Limits)")
+        out.append(numbers)
+    return out
 
 
 def _plausible(key: Key, values: list[float]) -> list[float]:

@@ -106,6 +106,9 @@ class _Context:
     delivery_error: Array | None = None
     energy: Array | None = None
     time_at_limit: Array | None = None
+    #: The mission figures of :func:`shiptrack.world.mission.mission_metrics` (NaN
+    #: without a mission).
+    mission: dict[str, float] | None = None
 
 
 def _of_layout(value: Array | None, fn: Callable[[Array], Array], size: int = 3) -> Array:
@@ -146,6 +149,10 @@ def _peak(y: Array, mask: NDArray[np.bool_]) -> Array:
 
 def _total_variation(x: Array) -> Array:
     return np.sum(np.abs(np.diff(x, axis=0)), axis=0) if len(x) > 1 else np.zeros(3)
+
+
+def _mission(c: _Context, *names: str) -> Array:
+    return np.array([np.nan if c.mission is None else c.mission[n] for n in names])
 
 
 def _velocity_error(c: _Context) -> Array:
@@ -212,6 +219,23 @@ METRICS: dict[str, Metric] = {m.name: m for m in (
     Metric("time_at_limit", ("s",), "longest time any one thruster's commanded thrust sat "
            "at its limit (per thruster: stats time_at_limit; NaN without a thruster layout)",
            lambda c: _of_layout(c.time_at_limit, lambda e: [np.max(e)], 1), ("max",)),
+    Metric("cross_track", ("m", "m"), "RMS and largest |cross-track error| from a path "
+           "mission's path (the signed distance to its nearest point) over the samples at "
+           "report.transient <= t <= the mission's duration (NaN without a path mission)",
+           lambda c: _mission(c, "cross_track_rms", "cross_track_max"), ("rms", "max"),
+           window="late"),
+    Metric("along_track", ("m",), "RMS of the along-track error s* - s_d (the arc length of "
+           "the nearest path point minus the reference's) over the same samples (NaN without "
+           "a path mission)", lambda c: _mission(c, "along_track_rms"), ("rms",),
+           window="late"),
+    Metric("time_to_complete", ("s",), "first time after which the ship stays within "
+           "mission.arrival_radius and mission.arrival_heading of the last waypoint (NaN: "
+           "never, or no mission)", lambda c: _mission(c, "time_to_complete"), ("mission",)),
+    Metric("corner_error", ("m", "rad"), "largest pose error from a set-point at the end of "
+           "its hold, over the set-points (NaN without a set-point mission, or a run that "
+           "ends before the last hold does)",
+           lambda c: _mission(c, "corner_position_max", "corner_heading_max"),
+           ("position", "heading")),
 )}
 
 
@@ -286,7 +310,18 @@ def _context(result: Any) -> _Context:
                       delivery_error=command - np.asarray(result.tau, dtype=float),
                       energy=np.asarray(result.stats["energy"], dtype=float),
                       time_at_limit=np.asarray(result.stats["time_at_limit"], dtype=float))
+    mission = None
+    scenario = getattr(result, "scenario", None)
+    plan = getattr(getattr(scenario, "reference", None), "mission", None)
+    if plan is not None:
+        from shiptrack.world.mission import mission_metrics
+
+        cfg = getattr(scenario, "config", {}) or {}
+        mission = mission_metrics(scenario.reference, t, np.asarray(result.eta, dtype=float),
+                                  transient, float(cfg.get("mission.arrival_radius", 1.0)),
+                                  float(cfg.get("mission.arrival_heading", 0.0349066)))
     return _Context(
+        mission=mission,
         t=t, e=np.asarray(result.e, dtype=float), tau=np.asarray(result.tau, dtype=float),
         command=command, late=t >= transient, bands=bands, time_saturated=tsat,
         nu=np.asarray(result.nu, dtype=float),
