@@ -179,7 +179,8 @@ def _build_parser() -> argparse.ArgumentParser:
                    "them.  Every controller runs the same seeds; --seeds N runs N derived "
                    "seeds each (a scenario without randomness runs once).  Writes "
                    "comparison.csv (one row per controller and seed), comparison.md (mean and "
-                   "95 % intervals, paired differences against atan-output, a verdict) and "
+                   "95 % intervals, paired differences against atan-output or --against, a "
+                   "verdict) and "
                    "overlaid error, command and x-y figures into --out.  Exit 0 once they are "
                    "written, also when some runs ended not ok (the tables count them).")
     cmp_.add_argument("scenario", help="built-in name (see 'shiptrack scenarios') or a .toml path")
@@ -203,6 +204,10 @@ def _build_parser() -> argparse.ArgumentParser:
                       help="tune every controller on this scenario first (shiptrack tune with "
                       "a small budget: 2 tuning and 4 held-out seeds, grid 4, 2 refinement "
                       "evaluations per parameter; NMPC keeps its nmpc.* weights)")
+    cmp_.add_argument("--against", default=None, metavar="NAME",
+                      help="the controller the paired differences and the verdict are taken "
+                      "against, one of --controllers (default: atan-output when compared, "
+                      "else the first name)")
     cmp_.add_argument("--out", type=Path, required=True, help="output directory")
     _engine_flag(cmp_)
     cmp_.add_argument("--no-figures", action="store_true", help="skip the PNG figures")

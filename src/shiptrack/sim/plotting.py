@@ -112,6 +112,16 @@ class PlotData:
     tau_command: np.ndarray | None = None
     settle_band: np.ndarray | None = None
     tau_limit: np.ndarray | None = None
+    #: A mission's waypoints (m, 2 columns x, y), None without a mission.
+    waypoints: np.ndarray | None = None
+    #: A path mission's path, densely sampled (m, columns x, y), and its switching points
+    #: (the starts and ends of the turns, where one leg hands over to the next).
+    path: np.ndarray | None = None
+    switches: np.ndarray | None = None
+    #: A path mission's cross-track error at each sample (m) and the leg it is on (-1:
+    #: outside the mission's duration).
+    cross_track: np.ndarray | None = None
+    leg: np.ndarray | None = None
 
     @classmethod
     def of(cls, result: SimulationResult | PlotData) -> PlotData:
@@ -121,7 +131,28 @@ class PlotData:
         arrays = {k: getattr(result, k, None) for k in PLOTTED}
         return cls(**{k: np.asarray(v) for k, v in arrays.items() if v is not None},
                    title=_title(result), settle_band=_settle_band(result),
-                   tau_limit=_tau_limit(result))
+                   tau_limit=_tau_limit(result), **_mission_data(result))
+
+
+def _mission_data(result: SimulationResult) -> dict[str, Any]:
+    """The mission arrays of :class:`PlotData` (none without a mission)."""
+    from shiptrack.world.mission import PathPlan, SetpointPlan, project
+
+    plan = getattr(getattr(getattr(result, "scenario", None), "reference", None), "mission",
+                   None)
+    if isinstance(plan, SetpointPlan):
+        return {"waypoints": np.asarray(plan.setpoints[:, :2])}
+    if not isinstance(plan, PathPlan):
+        return {}
+    grid = np.linspace(0.0, plan.length, 2000)
+    switches = plan.at(plan.switch_s)[0] if plan.switch_s.size else np.zeros((0, 2))
+    t = np.asarray(result.t, dtype=float)
+    s, e_c = project(plan, np.asarray(result.eta, dtype=float)[:, :2])
+    leg = np.clip(np.searchsorted(plan.leg_bounds, s, side="right") - 1, 0,
+                  plan.waypoints.shape[0] - 2)
+    leg = np.where(t <= plan.duration, leg, -1)
+    return {"waypoints": np.asarray(plan.waypoints), "path": plan.at(grid)[0],
+            "switches": switches, "cross_track": e_c, "leg": leg}
 
 
 def _tau_limit(result: SimulationResult) -> np.ndarray | None:
@@ -268,6 +299,15 @@ def _draw_track(data: PlotData, axes: Sequence[Axes]) -> None:
     ax.plot(data.eta_d[k, 1], data.eta_d[k, 0], "--", color="tab:orange", lw=1.5, zorder=3,
             label="reference")
     ax.plot(data.eta[0, 1], data.eta[0, 0], "o", color="k", zorder=4, label="start")
+    if data.path is not None:
+        ax.plot(data.path[:, 1], data.path[:, 0], "-", color="tab:blue", lw=0.8, zorder=1,
+                label="path")
+    if data.switches is not None and len(data.switches):
+        ax.plot(data.switches[:, 1], data.switches[:, 0], "|", color="tab:blue", ms=8,
+                zorder=4, label="switching points")
+    if data.waypoints is not None:
+        ax.plot(data.waypoints[:, 1], data.waypoints[:, 0], "s", mfc="none", color="tab:red",
+                ms=7, zorder=5, label="waypoints")
     ax.set_xlabel("y, east (m)")
     ax.set_ylabel("x, north (m)")
     ax.set_aspect("equal", adjustable="datalim")
@@ -490,14 +530,45 @@ KINDS = {"errors": plot_errors, "track": plot_track, "controls": plot_controls}
 FIGURES = {"errors": "errors.png", "track": "track.png", "controls": "controls.png"}
 
 
+def cross_track_figure(data: PlotData) -> Figure:
+    """A path mission's cross-track error against time, one panel per leg (m).
+
+    The leg of a sample is the one whose share of the path (from the middle of the turn
+    before it to the middle of the turn after it) holds the nearest path point.
+    """
+    from matplotlib.figure import Figure
+
+    if data.cross_track is None or data.leg is None:
+        raise ValueError("cross_track_figure needs a path mission's run")
+    legs = [k for k in range(int(data.leg.max(initial=-1)) + 1) if np.any(data.leg == k)]
+    fig = Figure(figsize=(7, 1.6 + 1.3 * max(len(legs), 1)), layout="constrained")
+    axes = fig.subplots(max(len(legs), 1), 1, squeeze=False, sharey=True)[:, 0]
+    for ax, k in zip(axes, legs, strict=False):
+        m = data.leg == k
+        ax.plot(data.t[m], data.cross_track[m], "-", color="k", lw=1.0)
+        rms = float(np.sqrt(np.mean(data.cross_track[m] ** 2)))
+        ax.set_ylabel(f"leg {k} (m)")
+        ax.set_title(f"leg {k}: waypoint {k} to {k + 1}, RMS {rms:.3g} m", fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time (s)")
+    fig.suptitle(label(f"cross-track error per leg, {data.title}"), fontsize=9)
+    return fig
+
+
 def write_figures(result: SimulationResult | PlotData, out_dir: Path) -> list[Path]:
-    """Tracking errors, x-y track and controls as PNG files, with the default options.
+    """Tracking errors, x-y track and controls as PNG files, with the default options;
+    with a path mission also ``cross-track.png`` (:func:`cross_track_figure`).
 
     Draws bare ``Figure`` objects (no pyplot, no GUI backend), so it is safe in a
     helper process and leaves no figure open.
     """
     data = PlotData.of(result)
     paths = []
+    if data.cross_track is not None:
+        fig = cross_track_figure(data)
+        path = Path(out_dir) / "cross-track.png"
+        atomic_write(path, lambda tmp, fig=fig: fig.savefig(tmp, dpi=110, format="png"))
+        paths.append(path)
     for kind, filename in FIGURES.items():
         fig = _new_figure(kind, data, pyplot=False, **OPTIONS[kind])
         path = Path(out_dir) / filename

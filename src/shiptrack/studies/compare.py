@@ -516,6 +516,8 @@ class Comparison:
             parts += ["--tune"]
         if self.plan.batch_seed:
             parts += ["--batch-seed", str(self.plan.batch_seed)]
+        if self.reference != (REFERENCE if REFERENCE in self.names else self.names[0]):
+            parts += ["--against", self.reference]
         for k, v in self.overrides.items():
             parts += ["--set", f"'{k}={_toml(v)}'"]
         return " ".join(parts + ["--out", out])
@@ -533,6 +535,7 @@ def compare(
     progress: Callable[[int, int], None] | None = None,
     tuning: str | None = None,
     tuned_here: Mapping[str, Mapping[str, Any]] | None = None,
+    against: str | None = None,
 ) -> Comparison:
     """Run every controller on the same scenario and seeds; write the outputs to ``out``.
 
@@ -566,6 +569,9 @@ def compare(
         ``compare --tune``: per name, the ``gains`` (scenario keys) and tuning ``path``
         that :func:`shiptrack.studies.tune.tune_for_compare` found on this scenario
         (with :data:`TUNE_BUDGET`); those names run these gains.
+    against : str, optional
+        The controller the paired differences are taken against (``compare --against``),
+        one of ``names``; None: ``atan-output`` when compared, else the first name.
 
     Returns
     -------
@@ -612,7 +618,11 @@ def compare(
         if clash:
             raise ScenarioError(f"--set {clash[0]}", "--seeds derives every seed key per run; "
                                 "leave it out, or drop --seeds to run the scenario's own seeds")
-    reference = REFERENCE if REFERENCE in names else names[0]
+    if against is not None and against not in names:
+        raise ScenarioError("--against", f"{str(against)!r:.60} is not among the compared "
+                            f"controllers ({', '.join(names)}); give one of them")
+    reference = against if against is not None else (
+        REFERENCE if REFERENCE in names else names[0])
     from shiptrack.io.schema import TUNING_CHOICES
 
     if tuning is not None and tuning not in TUNING_CHOICES:
@@ -1128,7 +1138,8 @@ def main_compare(args: Any) -> int:
         comp = compare(args.scenario, names, args.seeds, args.overrides, out,
                        batch_seed=args.batch_seed, figures=not args.no_figures, progress=hook,
                        tuning=getattr(args, "tuning", None),
-                       tuned_here=getattr(args, "tuned_here", None))
+                       tuned_here=getattr(args, "tuned_here", None),
+                       against=getattr(args, "against", None))
     df = comp.rows
     log.info(f"{comp.source}: {len(comp.names)} controllers, {comp.plan.note}")
     stats = intervals(df, ["rms_e_x_m", "rms_e_y_m", "rms_e_psi_rad"],
