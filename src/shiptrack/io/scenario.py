@@ -714,6 +714,18 @@ def _mission(cfg: dict[str, Any], given: set[str]) -> Reference:
         raise ScenarioError("mission.waypoints", "a mission needs at least 2 waypoints, e.g. "
                             "waypoints = [[0.0, 0.0], [100.0, 0.0]]")
     t_final = float(cfg["simulation.t_final"])
+
+    def check_rows(duration: float, key: str) -> None:
+        from shiptrack.io.schema import MAX_TABLE_ROWS
+        from shiptrack.world.mission import TABLE_DT
+
+        rows = max(t_final, duration) / TABLE_DT + 1
+        if rows > MAX_TABLE_ROWS:
+            raise _over("simulation.t_final" if t_final >= duration else key,
+                        f"rows of the mission's reference table (the mission takes "
+                        f"{duration:.4g} s, the run {t_final:.4g} s, one row per {TABLE_DT:g} s)",
+                        rows, MAX_TABLE_ROWS)
+
     try:
         if kind == "path":
             if any(len(p) == 3 for p in points):
@@ -722,6 +734,7 @@ def _mission(cfg: dict[str, Any], given: set[str]) -> Reference:
             plan = plan_path([p[:2] for p in points], cfg["mission.speed"],
                              cfg["mission.accel"], cfg["mission.lateral_accel"],
                              cfg["mission.turn_radius"])
+            check_rows(plan.duration, "mission.speed")
             return path_reference(plan, t_final)
         sp, psi = [], 0.0
         for i, p in enumerate(points):
@@ -731,6 +744,7 @@ def _mission(cfg: dict[str, Any], given: set[str]) -> Reference:
             psi = p[2] if len(p) == 3 else psi
             sp.append([p[0], p[1], psi])
         speed, accel = cfg["mission.speed"], cfg["mission.accel"]
+        check_rows(cfg["mission.hold"] * len(sp), "mission.hold")
         return setpoint_reference(sp, cfg["mission.hold"], t_final, cfg["mission.bandwidth"],
                                   cfg["mission.damping"], [speed, speed, cfg["mission.yaw_rate"]],
                                   [accel, accel, cfg["mission.yaw_accel"]])

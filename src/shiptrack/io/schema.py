@@ -51,6 +51,9 @@ MAX_SEA_WORK = 500_000_000
 #: Fewest and most waypoints of ``mission.waypoints``.
 MIN_WAYPOINTS = 2
 MAX_WAYPOINTS = 1000
+#: Most rows of a mission's reference table (one per 0.1 s of the longer of the run and
+#: the mission; :data:`shiptrack.world.mission.TABLE_DT`).
+MAX_TABLE_ROWS = 200_001
 #: Components of the sea state the scenario layer builds (Waves and Wind defaults).
 WAVE_COMPONENTS = 100
 GUST_COMPONENTS = 200
@@ -112,6 +115,9 @@ LIMITS: tuple[tuple[str, str, float, str], ...] = (
      "`controller.rate`"),
     ("sensor samples", "`simulation.t_final * gnss.rate`, and the same for `compass`",
      MAX_SENSOR_SAMPLES, "`gnss.rate`, `compass.rate`"),
+    ("mission table", "rows of a mission's reference table, max(simulation.t_final, the "
+     "mission's duration) / 0.1 s", MAX_TABLE_ROWS,
+     "`simulation.t_final`, `mission.hold`, `mission.speed`, `mission.accel`"),
     ("sea-state work", f"(wave components ({WAVE_COMPONENTS}) when `waves.hs > 0` + gust "
      f"components ({GUST_COMPONENTS}) when wind gusts are on) x (ticks + GNSS and compass "
      "samples)", MAX_SEA_WORK, "`waves.hs` or `wind.gusts`"),

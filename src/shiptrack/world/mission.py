@@ -49,11 +49,15 @@ tracking law flies (docs/missions.md).  Two kinds:
     (``k = w``), by projecting the jerk at the bounds.  Then ``|a| <= a_max``, and
     ``v' = a <= k (v_max - v)`` keeps ``|v| <= v_max``, while ``a`` stays a continuous
     state (clipping ``v`` itself would make the acceleration jump).  Integrated offline
-    by RK4 on the table's grid.
+    on the table's grid (:func:`reference_model`: RK4 for the acceleration, its linear
+    pieces integrated exactly, second order overall), and tabulated with the
+    acceleration linear between the nodes.
 
 Both are built offline into a :class:`Tabulated` reference: ``eta_d``, ``eta_d'`` and
 ``eta_d''`` on a fine time grid, joined by the quintic Hermite interpolant of those three
-values at both ends of every interval (C2 in time).  Its rate bounds are exact for the
+values at both ends of every interval (the path, sampled from its exact formulas), or by
+the cubic whose acceleration is linear between the nodes (the set-points); both are C2
+in time.  Its rate bounds are exact for the
 interpolant the loops fly: per interval the speed, yaw rate and acceleration are
 polynomials in time, and their suprema are found at the real roots of their derivatives
 (:meth:`Tabulated.max_speed`).
@@ -109,6 +113,24 @@ def _hermite_coefficients(t: Array, y: Array, v: Array, a: Array) -> Array:
     return np.stack([y0, v0, 0.5 * a0, c3, c4, c5], axis=1)
 
 
+def _cubic_coefficients(t: Array, y: Array, v: Array, a: Array) -> Array:
+    """Coefficients (as :func:`_hermite_coefficients`) of the piecewise cubic with linear
+    acceleration; the nodes must be its exact integrals (:func:`reference_model`).
+    """
+    h = np.diff(t)[:, None]
+    c = np.zeros((t.size - 1, 6, y.shape[1]))
+    c[:, 0], c[:, 1], c[:, 2] = y[:-1], h * v[:-1], 0.5 * h * h * a[:-1]
+    c[:, 3] = h * h * (a[1:] - a[:-1]) / 6
+    scale = 1.0 + np.abs(y).max() + np.abs(v).max() * (t[-1] - t[0])
+    end = c.sum(axis=1)
+    dend = (c[:, 1] + 2 * c[:, 2] + 3 * c[:, 3]) / h
+    if np.abs(end - y[1:]).max() > 1e-9 * scale or np.abs(dend - v[1:]).max() > 1e-9 * (
+            1.0 + np.abs(v).max()):
+        raise ValueError('interpolation "cubic" needs nodes that integrate the linear '
+                         "acceleration exactly; build them with Tabulated.from_acceleration")
+    return c
+
+
 def _poly_sup(coef: Array) -> float:
     """``max over tau in [0, 1]`` of ``sum_axes P_axis(tau)^2`` for polynomials ``P`` of
     coefficients ``coef`` (n, d+1, m), ascending powers: at the ends and at the real
@@ -149,13 +171,20 @@ class Tabulated(Reference):
     mission : object, optional
         The plan it was built from (:class:`PathPlan`, or the set-points), for the
         mission metrics and figures.
+    interpolation : {"quintic", "cubic"}
+        ``"quintic"``: on ``[t_k, t_k+1]`` the quintic polynomial matching
+        ``(eta, eta', eta'')`` at both ends (for a smooth trajectory sampled exactly:
+        the path).  ``"cubic"``: the acceleration linear between the nodes, ``eta'`` and
+        ``eta`` its exact integrals, so the nodes must be consistent
+        (:func:`reference_model` integrates so); ``|eta''|`` then never exceeds its node
+        values, which a quintic through a jerk step (a saturation engaging) overshoots
+        by about the jump times the step.
 
     Notes
     -----
-    On ``[t_k, t_k+1]`` the reference is the quintic polynomial matching
-    ``(eta, eta', eta'')`` at both ends, so it is C2 in time (its acceleration is
-    continuous).  Before ``t[0]`` and after ``t[-1]`` it holds the end pose, at rest
-    (both mission kinds start and end at rest).
+    Both interpolants are C2 in time (the acceleration is continuous).  Before ``t[0]``
+    and after ``t[-1]`` the reference holds the end pose, at rest (both mission kinds
+    start and end at rest).
     """
 
     t: Array
@@ -164,6 +193,7 @@ class Tabulated(Reference):
     eta_ddot: Array
     kind: str = "table"
     mission: object = field(default=None, repr=False)
+    interpolation: str = "quintic"
 
     def __post_init__(self) -> None:
         t = np.array(self.t, dtype=float).reshape(-1)
@@ -177,7 +207,13 @@ class Tabulated(Reference):
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
         t.setflags(write=False)
-        coef = _hermite_coefficients(t, self.eta, self.eta_dot, self.eta_ddot)
+        if self.interpolation == "quintic":
+            coef = _hermite_coefficients(t, self.eta, self.eta_dot, self.eta_ddot)
+        elif self.interpolation == "cubic":
+            coef = _cubic_coefficients(t, self.eta, self.eta_dot, self.eta_ddot)
+        else:
+            raise ValueError('interpolation must be "quintic" or "cubic", got '
+                             f"{self.interpolation!r}")
         coef.setflags(write=False)
         object.__setattr__(self, "_coef", coef)
 
@@ -582,9 +618,15 @@ def reference_model(setpoint, t: Array, start: ArrayLike, omega: ArrayLike, zeta
     Returns
     -------
     tuple of ndarray
-        ``(eta_d, eta_d', eta_d'')``, each (len(t), 3).  After each step the state is
-        projected back into the saturation set (a correction of the order of the RK4
-        error), so the tabulated ``|v| <= v_max`` and ``|a| <= a_max`` hold exactly.
+        ``(eta_d, eta_d', eta_d'')``, each (len(t), 3): the nodes of a ``"cubic"``
+        :class:`Tabulated` table.  Each step takes the new acceleration from RK4 on the
+        model, clipped to the saturation set at the new velocity, and integrates the
+        acceleration's linear piece exactly (``v_1 = v + h (a + a_1) / 2``, ``eta_1 =
+        eta + h v + h^2 (2 a + a_1) / 6``): the table is consistent, ``|a| <= a_max``
+        everywhere, and ``|v| <= v_max`` everywhere as long as ``w h <= 2`` (the
+        velocity's peak inside a step is at most ``v + h a / 2 <= v_max``).  The
+        trapezoidal velocity makes the scheme second order: ``O((w h)^2)`` from the
+        continuous model.
     """
     par = [np.broadcast_to(np.asarray(x, dtype=float), 3) for x in (omega, zeta, v_max, a_max)]
     out = np.zeros((3, t.size, 3))
@@ -609,11 +651,14 @@ def reference_model(setpoint, t: Array, start: ArrayLike, omega: ArrayLike, zeta
             k3 = _model_rhs(x3, v3, a3, err(x3), w, z, vm, am)
             x4, v4, a4 = x + h * k3[0], v + h * k3[1], a + h * k3[2]
             k4 = _model_rhs(x4, v4, a4, err(x4), w, z, vm, am)
-            x += h / 6.0 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-            v += h / 6.0 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-            a += h / 6.0 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
-            v = min(max(v, -vm), vm)
-            a = min(max(a, max(-am, -w * (vm + v))), min(am, w * (vm - v)))
+            a1 = a + h / 6.0 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
+            # the bounds at the new velocity v1 = v + h (a + a1) / 2, solved for a1
+            hi = min(am, w * (vm - v - 0.5 * h * a) / (1 + 0.5 * w * h))
+            lo = max(-am, -w * (vm + v + 0.5 * h * a) / (1 + 0.5 * w * h))
+            a1 = min(max(a1, lo), hi)
+            x += h * v + h * h * (2 * a + a1) / 6.0
+            v += 0.5 * h * (a + a1)
+            a = a1
             out[0, n + 1, i], out[1, n + 1, i], out[2, n + 1, i] = x, v, a
     return out[0], out[1], out[2]
 
@@ -624,7 +669,9 @@ def setpoint_reference(setpoints: ArrayLike, hold: float, t_final: float, omega:
     """The :class:`Tabulated` reference of DP set-points through :func:`reference_model`.
 
     The model starts at rest on the first set-point; set-point ``k`` is commanded from
-    ``k hold`` s; the table spans ``[0, max(t_final, n hold)]``.
+    ``k hold`` s; the table spans ``[0, max(t_final, n hold)]``.  The table keeps the
+    model's acceleration at the nodes, linear between them (``"cubic"``), so the
+    reference never exceeds ``a_max`` nor ``v_max``.
     """
     sp = np.array(setpoints, dtype=float)
     plan = SetpointPlan(sp, float(hold))
@@ -633,7 +680,7 @@ def setpoint_reference(setpoints: ArrayLike, hold: float, t_final: float, omega:
     t = np.linspace(0.0, (n - 1) * dt, n)
     eta, v, a = reference_model(lambda tk: plan.setpoint(tk + 1e-9 * dt), t, sp[0], omega,
                                 zeta, v_max, a_max)
-    return Tabulated(t, eta, v, a, kind="setpoints", mission=plan)
+    return Tabulated(t, eta, v, a, kind="setpoints", mission=plan, interpolation="cubic")
 
 
 # --------------------------------------------------------------------------- errors
