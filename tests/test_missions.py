@@ -106,6 +106,31 @@ def test_reference_speed_equals_the_profile_and_respects_the_limits(plan, ref):
     assert np.abs(np.gradient(s, t)[5:-5] - u[5:-5]).max() < 1e-4
 
 
+def test_headings_per_waypoint_blend_smoothly_and_are_reached_at_the_waypoints(plan):
+    heads = [0.0, 1.0, -3.0, 3.0]
+    ref = path_reference(plan, 10.0, headings=heads)
+    t = np.linspace(0.0, plan.duration, 40_001)
+    eta, v, a = ref.evaluate_many(t)
+    s, _, _ = plan.speed(t)
+    for k, b in enumerate(plan.leg_bounds[1:-1], start=1):  # the middle of each turn
+        i = int(np.argmin(np.abs(s - b)))
+        expected = heads[0] + sum(math.remainder(heads[j + 1] - heads[j], 2 * math.pi)
+                                  for j in range(k))
+        assert eta[i, 2] == pytest.approx(expected, abs=1e-3)
+    # 0 -> 1 (+1), 1 -> -3 (+2.283, the short way), -3 -> 3 (-0.283, through pi): 3 in all
+    assert eta[-1, 2] == pytest.approx(1.0 + (2 * math.pi - 4.0) + (6.0 - 2 * math.pi),
+                                       abs=1e-9)
+    dt = t[1] - t[0]
+    # psi_d' and psi_d'' are the derivatives of psi_d (central differences), continuous
+    assert np.abs(np.gradient(eta[:, 2], dt)[2:-2] - v[2:-2, 2]).max() < 1e-5
+    assert np.abs(np.gradient(v[:, 2], dt)[2:-2] - a[2:-2, 2]).max() < 1e-5
+    assert np.abs(np.diff(a[:, 2])).max() < 1e-4
+    sc = scenario_from_dict({**MISSION, "mission.heading": "waypoints",
+                             "mission.waypoints": [[0.0, 0.0, 0.5], [8.0, 0.0], [8.0, 6.0, 2.0]]})
+    assert sc.reference.evaluate(0.0)[0][2] == pytest.approx(0.5)
+    assert sc.reference.evaluate(1e4)[0][2] == pytest.approx(2.0)
+
+
 def test_tabulated_bounds_are_the_suprema_of_the_interpolant(ref):
     t = np.linspace(0.0, ref.t_end, 200_001)
     _, v, a = ref.evaluate_many(t)

@@ -728,14 +728,24 @@ def _mission(cfg: dict[str, Any], given: set[str]) -> Reference:
 
     try:
         if kind == "path":
-            if any(len(p) == 3 for p in points):
-                raise ScenarioError("mission.waypoints", 'a path\'s heading follows the path; '
-                                    'headings [x, y, psi] are for mission.type = "setpoints"')
+            by_waypoint = cfg["mission.heading"] == "waypoints"
+            if any(len(p) == 3 for p in points) and not by_waypoint:
+                raise ScenarioError("mission.waypoints", 'with mission.heading = "path" the '
+                                    "heading follows the path; give [x, y] points, or set "
+                                    'mission.heading = "waypoints" for [x, y, psi]')
             plan = plan_path([p[:2] for p in points], cfg["mission.speed"],
                              cfg["mission.accel"], cfg["mission.lateral_accel"],
                              cfg["mission.turn_radius"])
             check_rows(plan.duration, "mission.speed")
-            return path_reference(plan, t_final)
+            headings = None
+            if by_waypoint:
+                first = points[1][:2]
+                psi = math.atan2(first[1] - points[0][1], first[0] - points[0][0])
+                headings = []
+                for p in points:
+                    psi = p[2] if len(p) == 3 else psi
+                    headings.append(psi)
+            return path_reference(plan, t_final, headings=headings)
         sp, psi = [], 0.0
         for i, p in enumerate(points):
             if i and p[:2] == points[i - 1][:2] and (len(p) < 3 or p[2] == sp[-1][2]):

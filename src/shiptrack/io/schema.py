@@ -255,7 +255,7 @@ REFERENCE_TYPES = ("paper", "sinusoid", "line")
 MISSION_TYPES = ("path", "setpoints")
 #: The ``mission.*`` keys each kind reads (every kind reads type, waypoints, arrival_*).
 MISSION_KEYS = {
-    "path": {"speed", "accel", "lateral_accel", "turn_radius"},
+    "path": {"speed", "accel", "lateral_accel", "turn_radius", "heading"},
     "setpoints": {"hold", "bandwidth", "damping", "speed", "accel", "yaw_rate", "yaw_accel"},
 }
 CONTROLLER_TYPES = ("atan", "pd", "backstepping", "pid", "nmpc")
@@ -350,6 +350,11 @@ KEYS: dict[str, Key] = {
            "path: smallest radius of curvature of a turn (at its middle); a turn through "
            "delta needs about delta turn_radius of each leg (docs/missions.md).",
            low=0.0, strict=True, high=PLAUSIBLE_POSITION),
+        _k("mission.heading", "str", "path", "",
+           'path: "path": the heading follows the path; "waypoints": blended smoothly from '
+           "each waypoint's psi to the next's over the leg (waypoints [x, y, psi]; a missing "
+           "psi keeps the previous one, the first the first leg's direction).",
+           choices=("path", "waypoints")),
         _k("mission.hold", "float", 120.0, "s",
            "setpoints: time each set-point is commanded before the next.", low=0.0,
            strict=True, high=T_FINAL_MAX),

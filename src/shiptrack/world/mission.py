@@ -76,7 +76,7 @@ from shiptrack.model.dynamics import wrap_angle
 from shiptrack.world.reference import Reference
 
 __all__ = ["Tabulated", "MissionError", "PathPlan", "plan_path", "path_reference",
-           "reference_model", "setpoint_reference", "path_errors", "project",
+           "reference_model", "setpoint_reference", "blended_heading", "path_errors", "project",
            "mission_metrics", "SetpointPlan", "BUMP_AREA",
            "TABLE_DT", "MAX_WAYPOINTS"]
 
@@ -542,12 +542,41 @@ def plan_path(waypoints: ArrayLike, speed: float, accel: float, lateral_accel: f
     return PathPlan(wp, segments, s, u_t, phases, np.array(switch), cuts, np.array(bounds))
 
 
-def path_reference(plan: PathPlan, t_final: float, dt: float = TABLE_DT) -> Tabulated:
-    """The :class:`Tabulated` reference of a :class:`PathPlan`, heading along the path.
+def blended_heading(plan: PathPlan, headings: ArrayLike, s: Array, u: Array, du: Array
+                    ) -> tuple[Array, Array, Array]:
+    """``(psi_d, psi_d', psi_d'')`` blended between per-waypoint headings along the path.
+
+    Over leg ``i``'s share of the path, ``[b_i, b_i+1]`` (:attr:`PathPlan.leg_bounds`:
+    from the middle of the turn at waypoint ``i`` to the middle of the turn at waypoint
+    ``i + 1``), ``psi_d = psi_i + Delta_i h(sigma)``, ``sigma = (s - b_i) / l_i``,
+    ``Delta_i = wrap(psi_i+1 - psi_i)`` (the short way), ``h`` the quintic smoothstep;
+    ``psi_d' = Delta_i h'(sigma) U / l_i``, ``psi_d'' = Delta_i (h''(sigma) U^2 / l_i^2 +
+    h'(sigma) U' / l_i)``.  ``h'`` and ``h''`` vanish at the ends: C2 across the legs.
+    Each heading is reached where the path passes its waypoint (the middle of its turn).
+    """
+    psi = np.asarray(headings, dtype=float).reshape(-1)
+    delta = wrap_angle(np.diff(psi))
+    start = psi[0] + np.concatenate([[0.0], np.cumsum(delta)])
+    b = plan.leg_bounds
+    i = np.clip(np.searchsorted(b, s, side="right") - 1, 0, psi.size - 2)
+    ell = np.maximum(b[i + 1] - b[i], 1e-300)
+    sig = np.clip((s - b[i]) / ell, 0.0, 1.0)
+    h = 10 * sig**3 - 15 * sig**4 + 6 * sig**5
+    h1 = 30 * sig**2 * (1 - sig) ** 2
+    h2 = 60 * sig * (1 - sig) * (1 - 2 * sig)
+    d = delta[i]
+    return start[i] + d * h, d * h1 * u / ell, d * (h2 * u * u / ell**2 + h1 * du / ell)
+
+
+def path_reference(plan: PathPlan, t_final: float, dt: float = TABLE_DT,
+                   headings: ArrayLike | None = None) -> Tabulated:
+    """The :class:`Tabulated` reference of a :class:`PathPlan`.
 
     ``eta_d = [p(s), chi(s)]``, ``eta_d' = [U T, kappa U]``, ``eta_d'' = [U' T + U^2 kappa
-    N, kappa' U^2 + kappa U']`` (``T``, ``N``: the unit tangent and left normal), on a grid
-    of ``dt`` over ``[0, max(t_final, duration)]``.
+    N, kappa' U^2 + kappa U']`` (``T = [cos chi, sin chi]``, ``N = [-sin chi, cos chi]``
+    the starboard normal), on a grid of ``dt`` over ``[0, max(t_final, duration)]``; with
+    ``headings`` (one per waypoint, rad) the heading is :func:`blended_heading` instead
+    of the path's.
     """
     end = max(float(t_final), plan.duration)
     n = int(math.ceil(end / dt)) + 1
@@ -555,10 +584,13 @@ def path_reference(plan: PathPlan, t_final: float, dt: float = TABLE_DT) -> Tabu
     s, u, du = plan.speed(t)
     p, chi, kap, dkap = plan.at(s)
     c, sn = np.cos(chi), np.sin(chi)
-    eta = np.column_stack([p, chi])
-    deta = np.column_stack([u * c, u * sn, kap * u])
-    ddeta = np.column_stack([du * c - u * u * kap * sn, du * sn + u * u * kap * c,
-                             dkap * u * u + kap * du])
+    if headings is None:
+        psi, dpsi, ddpsi = chi, kap * u, dkap * u * u + kap * du
+    else:
+        psi, dpsi, ddpsi = blended_heading(plan, headings, s, u, du)
+    eta = np.column_stack([p, psi])
+    deta = np.column_stack([u * c, u * sn, dpsi])
+    ddeta = np.column_stack([du * c - u * u * kap * sn, du * sn + u * u * kap * c, ddpsi])
     return Tabulated(t, eta, deta, ddeta, kind="path", mission=plan)
 
 
