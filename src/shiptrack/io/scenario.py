@@ -698,9 +698,11 @@ def _mission(cfg: dict[str, Any], given: set[str]) -> Reference:
     )
 
     clash = sorted(k for k in given if k.startswith("reference."))
+    mine = sorted(k for k in given if k.startswith("mission."))
     if clash:
-        raise ScenarioError(clash[0], "a scenario with a [mission] has the mission as its "
-                            "reference; give [mission] or [reference], not both")
+        raise ScenarioError(clash[0], f"a scenario with a [mission] ({', '.join(mine)}) has "
+                            "the mission as its reference; give [mission] or [reference], "
+                            f"not both ({', '.join(clash)})")
     kind = cfg["mission.type"]
     for key in sorted(given):
         section, name = key.split(".", 1)
@@ -711,8 +713,9 @@ def _mission(cfg: dict[str, Any], given: set[str]) -> Reference:
                                 f"{', '.join(sorted(MISSION_KEYS[kind]))})")
     points = cfg["mission.waypoints"]
     if "mission.waypoints" not in given or len(points) < 2:
-        raise ScenarioError("mission.waypoints", "a mission needs at least 2 waypoints, e.g. "
-                            "waypoints = [[0.0, 0.0], [100.0, 0.0]]")
+        raise ScenarioError("mission.waypoints", f"{', '.join(mine)} make the scenario a "
+                            "mission, which needs at least 2 waypoints, e.g. mission.waypoints "
+                            "= [[0.0, 0.0], [100.0, 0.0]]")
     t_final = float(cfg["simulation.t_final"])
 
     def check_rows(duration: float, key: str) -> None:
@@ -721,10 +724,13 @@ def _mission(cfg: dict[str, Any], given: set[str]) -> Reference:
 
         rows = max(t_final, duration) / TABLE_DT + 1
         if rows > MAX_TABLE_ROWS:
+            what = ("mission.waypoints, mission.speed, mission.accel, mission.lateral_accel "
+                    "and mission.turn_radius" if kind == "path" else
+                    "mission.waypoints and mission.hold")
             raise _over("simulation.t_final" if t_final >= duration else key,
                         f"rows of the mission's reference table (the mission takes "
-                        f"{duration:.4g} s, the run {t_final:.4g} s, one row per {TABLE_DT:g} s)",
-                        rows, MAX_TABLE_ROWS)
+                        f"{duration:.4g} s by {what}, the run {t_final:.4g} s, one row per "
+                        f"{TABLE_DT:g} s)", rows, MAX_TABLE_ROWS)
 
     try:
         if kind == "path":

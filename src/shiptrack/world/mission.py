@@ -476,7 +476,8 @@ def plan_path(waypoints: ArrayLike, speed: float, accel: float, lateral_accel: f
             raise MissionError(
                 "mission.turn_radius", f"a turn radius of {turn_radius:g} m needs "
                 f"{tl[i] + tl[i + 1]:.4g} m of leg {i} (waypoint {i} to {i + 1}), which is "
-                f"{L:.4g} m long; give a smaller turn radius or longer legs")
+                f"{L:.4g} m long; give a smaller turn radius or longer legs (mission."
+                "waypoints)")
     # speeds: every turn at u_t; find the largest u_t whose ramps fit every straight
     free = [length[i] - tl[i] - tl[i + 1] for i in range(len(length))]
     n_in = [0.0] + [1.0] * (len(length) - 1)
@@ -501,9 +502,11 @@ def plan_path(waypoints: ArrayLike, speed: float, accel: float, lateral_accel: f
         u_t = lo
         peaks = fits(u_t)
         if peaks is None or u_t <= 1e-6 * speed:
-            raise MissionError("mission.accel", "the first or last leg is too short to "
-                               f"start or stop at {accel:g} m/s^2; give a larger mission."
-                               "accel or longer legs")
+            raise MissionError("mission.accel", "the first or last leg (mission.waypoints) "
+                               f"is too short to start or stop at {accel:g} m/s^2 and reach "
+                               "the turn speed that mission.speed, mission.lateral_accel and "
+                               "mission.turn_radius set; give a larger mission.accel or "
+                               "longer legs")
     segments: list = []
     phases: list = []
     switch = []
