@@ -704,6 +704,9 @@ def _mission(cfg: dict[str, Any], given: set[str]) -> Reference:
                             "the mission as its reference; give [mission] or [reference], "
                             f"not both ({', '.join(clash)})")
     kind = cfg["mission.type"]
+    # Recorded, not a choice of reference.type: the summary must not name the "paper"
+    # default for a run that flew a mission.
+    cfg["reference.type"] = "mission"
     for key in sorted(given):
         section, name = key.split(".", 1)
         if section == "mission" and name not in (
