@@ -247,6 +247,7 @@ MISSION = {
     ({"mission.waypoints": [[0.0, 0.0, 1.0], [5.0, 0.0, 1.0]]}, "mission.waypoints"),
     ({"mission.waypoints": "north"}, "mission.waypoints"),
     ({"mission.speed": 1e-6}, "mission.speed"),
+    ({"simulation.engine": "fast"}, "simulation.engine"),
 ])
 def test_bad_missions_name_the_key(change, key):
     with pytest.raises(ScenarioError) as err:
