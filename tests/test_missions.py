@@ -268,8 +268,10 @@ def test_cli_exit_2_and_did_you_mean(tmp_path, capsys):
     assert "mission.turn_radius" in capsys.readouterr().err
 
 
-def test_a_mission_flies_on_both_loops():
+def test_a_mission_flies_on_both_loops(tmp_path):
     from shiptrack import simulate
+    from shiptrack.sim.metrics import evaluate
+    from shiptrack.sim.plotting import PlotData, write_figures
 
     sc = scenario_from_dict(MISSION)
     res = simulate(sc)
@@ -280,6 +282,14 @@ def test_a_mission_flies_on_both_loops():
     res2 = simulate(sampled)
     assert res2.status.value == "ok"
     assert np.abs(res2.e[:, :2]).max() < 0.1
+    m = evaluate(res2)
+    assert 0 <= m["cross_track_rms_m"] <= m["cross_track_max_m"] < 0.1
+    assert m["corner_error_position_m"] is None  # a path, not set-points
+    data = PlotData.of(res2)
+    assert data.waypoints.shape == (3, 2) and len(data.switches) == 2
+    assert set(data.leg[data.leg >= 0]) <= {0, 1}
+    names = {p.name for p in write_figures(data, tmp_path)}
+    assert {"track.png", "cross-track.png"} <= names
 
 
 def test_builtin_missions_load_with_their_stated_numbers():
