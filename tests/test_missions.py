@@ -144,6 +144,11 @@ def test_tabulated_bounds_are_the_suprema_of_the_interpolant(ref):
 
     b = ReferenceBounds.of(ref)
     assert (b.max_speed, b.max_yaw_rate, b.max_accel) == exact
+    from shiptrack.control.certificate import certify
+    from shiptrack.world import vessel_library
+
+    cert = certify(vessel_library.load("cybership2").vessel(), ref, n_grid=256)
+    assert cert.bounds == b and cert.threshold < 0
 
 
 def test_reference_model_matches_its_closed_form_step_response():
