@@ -320,3 +320,24 @@ def test_compare_against_names_the_row():
                    overrides={"simulation.t_final": 1.0}, figures=False)
     assert comp.reference == "pd-fullstate"
     assert "--against pd-fullstate" in comp.command()
+
+
+def test_a_mission_through_a_sweep(tmp_path):
+    """A grid over mission.speed on a continuous-loop mission file: every point runs, and
+    its rows carry the mission metrics (the ship stays on the path)."""
+    import shiptrack.sweep as sweep
+
+    lines = ["[vessel]", 'preset = "cybership2"', "[mission]",
+             "waypoints = [[0.0, 0.0], [8.0, 0.0], [8.0, 6.0]]", "accel = 0.05",
+             "lateral_accel = 0.05", "turn_radius = 1.0", "[controller]", "k2 = -3.0",
+             "[initial]", "eta = [0.0, 0.0, 0.0]", "[simulation]", "t_final = 8.0",
+             "output_dt = 0.1", "[report]", "transient = 1.0"]
+    (tmp_path / "m.toml").write_text("\n".join(lines) + "\n")
+    (tmp_path / "s.toml").write_text(
+        'base = "m.toml"\nseeds = 1\nmetrics = ["cross_track", "along_track"]\n'
+        '[grid]\n"mission.speed" = [0.2, 0.3]\n')
+    sweep.run(tmp_path / "s.toml", tmp_path / "out", workers=1, progress=False)
+    df = sweep.load(tmp_path / "out").sort_values("mission.speed")
+    assert list(df["mission.speed"]) == [0.2, 0.3]
+    assert (df["status"] == "ok").all()
+    assert (df["cross_track_rms_m"] < 0.05).all() and (df["along_track_rms_m"] < 0.05).all()
