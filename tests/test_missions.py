@@ -74,10 +74,15 @@ def test_turns_end_on_the_next_leg_and_cut_corners_by_the_stated_distance(plan):
         assert abs(rel[0] * leg[1] - rel[1] * leg[0]) / np.hypot(*leg) < 1e-9  # on the leg
         assert float(turn.heading(np.array([turn.length]))[0]) == pytest.approx(
             math.atan2(leg[1], leg[0]), abs=1e-12)
-        # the corner-cutting distance: the nearest path point to the waypoint, densely
-        p, _, _, _ = plan.at(np.linspace(seg[1], seg[1] + seg[2], 200_001))
-        nearest = np.hypot(*(p - wp[j + 1]).T).min()
-        assert nearest == pytest.approx(plan.corner_cut[j], abs=1e-6)
+        # the corner-cutting distance: the nearest path point to the waypoint (Brent)
+        from scipy.optimize import minimize_scalar
+
+        def dist(x, j=j):
+            return float(np.hypot(*(plan.at([x])[0][0] - wp[j + 1])))
+
+        best = minimize_scalar(dist, bounds=(seg[1], seg[1] + seg[2]), method="bounded",
+                               options={"xatol": 1e-9})
+        assert best.fun == pytest.approx(plan.corner_cut[j], abs=1e-8)
     # the path starts and ends on the first and last waypoints
     assert np.allclose(plan.at([0.0])[0][0], wp[0]) and np.allclose(
         plan.at([plan.length])[0][0], wp[-1], atol=1e-9)
