@@ -687,7 +687,97 @@ def _vessel(cfg: dict[str, Any], given: set[str]) -> tuple[Vessel, Any, bool]:
     return vessel, record, bool(changed)
 
 
+def _mission(cfg: dict[str, Any], given: set[str]) -> Reference:
+    """The reference of a ``[mission]`` table (docs/missions.md), built offline."""
+    from shiptrack.io.schema import MISSION_KEYS
+    from shiptrack.world.mission import (
+        MissionError,
+        path_reference,
+        plan_path,
+        setpoint_reference,
+    )
+
+    clash = sorted(k for k in given if k.startswith("reference."))
+    mine = sorted(k for k in given if k.startswith("mission."))
+    if clash:
+        raise ScenarioError(clash[0], f"a scenario with a [mission] ({', '.join(mine)}) has "
+                            "the mission as its reference; give [mission] or [reference], "
+                            f"not both ({', '.join(clash)})")
+    if cfg["simulation.engine"] == "fast":
+        raise ScenarioError("simulation.engine", f"a [mission] ({', '.join(mine)}) runs on the "
+                            "readable engines only: the compiled loops do not read reference "
+                            'tables yet; use "auto" or "reference"')
+    kind = cfg["mission.type"]
+    # Recorded, not a choice of reference.type: the summary must not name the "paper"
+    # default for a run that flew a mission.
+    cfg["reference.type"] = "mission"
+    for key in sorted(given):
+        section, name = key.split(".", 1)
+        if section == "mission" and name not in (
+                "type", "waypoints", "arrival_radius", "arrival_heading") and (
+                name not in MISSION_KEYS[kind]):
+            raise ScenarioError(key, f'not used by mission.type = "{kind}" (it takes '
+                                f"{', '.join(sorted(MISSION_KEYS[kind]))})")
+    points = cfg["mission.waypoints"]
+    if "mission.waypoints" not in given or len(points) < 2:
+        raise ScenarioError("mission.waypoints", f"{', '.join(mine)} make the scenario a "
+                            "mission, which needs at least 2 waypoints, e.g. mission.waypoints "
+                            "= [[0.0, 0.0], [100.0, 0.0]]")
+    t_final = float(cfg["simulation.t_final"])
+
+    def check_rows(duration: float, key: str) -> None:
+        from shiptrack.io.schema import MAX_TABLE_ROWS
+        from shiptrack.world.mission import TABLE_DT
+
+        rows = max(t_final, duration) / TABLE_DT + 1
+        if rows > MAX_TABLE_ROWS:
+            what = ("mission.waypoints, mission.speed, mission.accel, mission.lateral_accel "
+                    "and mission.turn_radius" if kind == "path" else
+                    "mission.waypoints and mission.hold")
+            raise _over("simulation.t_final" if t_final >= duration else key,
+                        f"rows of the mission's reference table (the mission takes "
+                        f"{duration:.4g} s by {what}, the run {t_final:.4g} s, one row per "
+                        f"{TABLE_DT:g} s)", rows, MAX_TABLE_ROWS)
+
+    try:
+        if kind == "path":
+            by_waypoint = cfg["mission.heading"] == "waypoints"
+            if any(len(p) == 3 for p in points) and not by_waypoint:
+                raise ScenarioError("mission.waypoints", 'with mission.heading = "path" the '
+                                    "heading follows the path; give [x, y] points, or set "
+                                    'mission.heading = "waypoints" for [x, y, psi]')
+            plan = plan_path([p[:2] for p in points], cfg["mission.speed"],
+                             cfg["mission.accel"], cfg["mission.lateral_accel"],
+                             cfg["mission.turn_radius"])
+            check_rows(plan.duration, "mission.speed")
+            headings = None
+            if by_waypoint:
+                first = points[1][:2]
+                psi = math.atan2(first[1] - points[0][1], first[0] - points[0][0])
+                headings = []
+                for p in points:
+                    psi = p[2] if len(p) == 3 else psi
+                    headings.append(psi)
+            return path_reference(plan, t_final, headings=headings)
+        sp, psi = [], 0.0
+        for i, p in enumerate(points):
+            if i and p[:2] == points[i - 1][:2] and (len(p) < 3 or p[2] == sp[-1][2]):
+                raise ScenarioError("mission.waypoints", f"set-points {i - 1} and {i} are "
+                                    "the same pose; give distinct consecutive set-points")
+            psi = p[2] if len(p) == 3 else psi
+            sp.append([p[0], p[1], psi])
+        speed, accel = cfg["mission.speed"], cfg["mission.accel"]
+        check_rows(cfg["mission.hold"] * len(sp), "mission.hold")
+        return setpoint_reference(sp, cfg["mission.hold"], t_final, cfg["mission.bandwidth"],
+                                  cfg["mission.damping"], [speed, speed, cfg["mission.yaw_rate"]],
+                                  [accel, accel, cfg["mission.yaw_accel"]])
+    except MissionError as exc:
+        raise ScenarioError(exc.key, exc.problem) from None
+
+
 def _reference(cfg: dict[str, Any], given: set[str]) -> Reference:
+    if any(k.startswith("mission.") for k in given):
+        return _mission(cfg, given)
     kind = cfg["reference.type"]
     for key in sorted(given):
         section, name = key.split(".", 1)
