@@ -8,7 +8,8 @@ Each module holds one block's compiled form beside the names of its readable for
 :mod:`~shiptrack.sim.compiled.blocks.highgain` (the observers of
 :mod:`shiptrack.control.observers`), :mod:`~shiptrack.sim.compiled.blocks.los` (LOS path
 following, :class:`shiptrack.control.path_following.PathFollowing`),
-:mod:`~shiptrack.sim.compiled.blocks.qp_allocation` and :mod:`~shiptrack.sim.compiled.blocks.pinv_allocation` (the allocators of
+:mod:`~shiptrack.sim.compiled.blocks.qp_allocation` and
+:mod:`~shiptrack.sim.compiled.blocks.pinv_allocation` (the allocators of
 :mod:`shiptrack.control.allocators`: ``step(state, tau, t, params, out_command,
 out_state)``, the controller's signature with the demand as input and thrusts and
 angles as output); :mod:`~shiptrack.sim.compiled.blocks.propulsion` holds the
