@@ -57,6 +57,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from matplotlib.animation import FuncAnimation
 
+from shiptrack.atomic import atomic_write
 from shiptrack.progress import ProgressHook
 
 if TYPE_CHECKING:
@@ -793,18 +794,9 @@ def write(anim: Any, path: str | os.PathLike[str], *, dpi: float = 100,
         if progress is not None:
             progress(i + 1, n)
 
-    tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}{suffix}")
-    try:
-        tmp.unlink(missing_ok=True)
+    def write_to(tmp: Path) -> None:
         frames = render_frames(animator, dpi=dpi)
         (_write_gif if suffix == ".gif" else _write_mp4)(tmp, frames, animator.fps, step)
-        fd = os.open(tmp, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+
+    atomic_write(path, write_to, keep_suffix=True)
     return path
