@@ -207,6 +207,7 @@ class CompiledStep:
         self.period = float(controller.period)
         self._p = np.zeros(k.N_PAR)
         pack = cs.pack_blocks(self._p, controller, observer)
+        self._p = cs.append_tables(self._p, pack["ptab"])  # a tabulated reference's table
         self._pack = pack
         ensure_fresh("sampled")
         self._cs = pack["cini"].copy()

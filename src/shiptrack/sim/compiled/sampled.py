@@ -58,8 +58,13 @@ from shiptrack.world.environment import (
     Wind,
     WindCoefficients,
 )
+from shiptrack.world.mission import Tabulated
 from shiptrack.world.reference import Line, Sinusoid
 from shiptrack.world.sensors import Compass, Gnss, SensorRealisation, SensorSuite, YawRateGyro
+
+#: The references the compiled loop evaluates (by exact type; a Tabulated one from its
+#: table, appended to the parameters: ``sampled_kernels.reference_pack``).
+_REFERENCES = (Sinusoid, Line, Tabulated)
 
 __all__ = [
     "covers",
@@ -71,6 +76,7 @@ __all__ = [
     "tableau",
     "pack_plant",
     "pack_blocks",
+    "append_tables",
     "pack_actuators",
     "pack_environment",
     "pack_sensor",
@@ -263,8 +269,8 @@ def _block_reason(block: Any, role: str) -> str | None:
                 return f"controller.controller must be AtanTracking, got {type(law).__name__}"
         inputs_of(block)  # a clear error for a bad ``inputs``
         ref = getattr(block, "reference", None)
-        if ref is not None and type(ref) not in (Sinusoid, Line):
-            return ("the compiled loop supports Sinusoid and Line references, got "
+        if ref is not None and type(ref) not in _REFERENCES:
+            return ("the compiled loop supports Sinusoid, Line and Tabulated references, got "
                     f"{type(ref).__name__}")
         model = getattr(block, "actuator_model", None)
         if model is not None and type(model) is not Actuators:
@@ -307,8 +313,8 @@ def uncovered_run(
     environment: Any = None, reference: Any = None, observer: Any = None, *,
     allocator: Any = None, thrusters: Any = None,
 ) -> str | None:
-    """:func:`covers`, plus the recorded ``reference`` (Sinusoid or Line), the observer and
-    a thruster layout's blocks (:func:`thrusters_reason`).
+    """:func:`covers`, plus the recorded ``reference`` (Sinusoid, Line or Tabulated), the
+    observer and a thruster layout's blocks (:func:`thrusters_reason`).
 
     An observer is covered when it has a compiled form (a built-in one of
     :mod:`shiptrack.control.observers` by exact type, or a block with
@@ -323,8 +329,8 @@ def uncovered_run(
         if reason is None and inputs_of(controller) != "state":
             reason = (f"an observer ({type(observer).__name__}) feeds a full-state "
                       f"controller; {type(controller).__name__} takes measurements")
-    if reason is None and reference is not None and type(reference) not in (Sinusoid, Line):
-        reason = ("the recorded reference must be a Sinusoid or Line, got "
+    if reason is None and reference is not None and type(reference) not in _REFERENCES:
+        reason = ("the recorded reference must be a Sinusoid, Line or Tabulated, got "
                   f"{type(reference).__name__}")
     if reason is None:
         reason = thrusters_reason(allocator, thrusters)
@@ -428,7 +434,9 @@ def pack_blocks(p: Array, controller: Any, observer: Any = None) -> dict[str, An
     """The controller's and the observer's compiled forms, packed for the driver.
 
     Writes the period, the controller's reference (``P_CREF``, its input ``y``) and its
-    copy of the thrusters (``P_CACT``) into ``p``; returns ``cform``, ``oform`` (None
+    copy of the thrusters (``P_CACT``) into ``p``; returns ``ptab``, the table of a
+    tabulated reference, which the caller appends to ``p`` (at ``N_PAR``, setting
+    ``p[P_NTAB]``: :func:`append_tables`), ``cform``, ``oform`` (None
     without an observer), their ``cpar``, ``opar``, ``cini``, ``oini``, ``blk``
     (``B_*``) and ``pair`` (the two functions and whether the controller takes the
     state: what selects the tick, :mod:`shiptrack.sim.compiled.generated`).
@@ -439,7 +447,8 @@ def pack_blocks(p: Array, controller: Any, observer: Any = None) -> dict[str, An
     cform = _form(controller)
     oform = None if observer is None else _form(observer)
     p[k.P_H] = controller.period
-    p[k.P_CREF:k.P_CREF + 15] = k.reference_params(getattr(controller, "reference", None))
+    head, ptab = k.reference_pack(getattr(controller, "reference", None), k.N_PAR)
+    p[k.P_CREF:k.P_CREF + 15] = head
     model = getattr(controller, "actuator_model", None)
     if model is not None:
         p[k.P_CACT] = 1.0
@@ -465,7 +474,7 @@ def pack_blocks(p: Array, controller: Any, observer: Any = None) -> dict[str, An
     pair = (cform.function, None if oform is None else oform.function,
             inputs_of(controller) == "state")
     return dict(cform=cform, oform=oform, cpar=cpar, opar=opar, cini=cini, oini=oini,
-                blk=blk, pair=pair)
+                blk=blk, pair=pair, ptab=ptab)
 
 
 def pack_actuators(p: Array, actuators: Actuators | None) -> None:
@@ -546,6 +555,15 @@ def pack_sensor(real: SensorRealisation, sens: Array) -> None:
     sens[6, :n] = real.valid
 
 
+def append_tables(p: Array, *tables: Array) -> Array:
+    """``p`` (``N_PAR`` numbers) with the tables of its tabulated references appended in
+    order (their headers already point there) and ``p[P_NTAB]`` their length."""
+    k = _kernels()
+    out = np.concatenate((p[:k.N_PAR], *tables))
+    out[k.P_NTAB] = out.size - k.N_PAR
+    return out
+
+
 def pack_run(
     controller: SampledController,
     plant: Plant | Vessel,
@@ -556,7 +574,7 @@ def pack_run(
     actuators: Actuators | None = None,
     environment: Environment | None = None,
     options: LoopOptions | None = None,
-    reference: Sinusoid | Line | None = None,
+    reference: Sinusoid | Line | Tabulated | None = None,
     observer: Any = None,
     allocator: Any = None,
     thrusters: Any = None,
@@ -599,7 +617,13 @@ def pack_run(
     thr = pack_thrusters(p, allocator, thrusters)
     blocks["blk"][k.B_NAP], blocks["blk"][k.B_NAS] = thr["apar"].size, thr["aini"].size
     blocks["pair"] = (*blocks["pair"], None if thr["aform"] is None else thr["aform"].function)
-    p[k.P_REFR:k.P_REFR + 15] = k.reference_params(reference)
+    tables = [blocks["ptab"]]
+    if reference is getattr(controller, "reference", None):
+        p[k.P_REFR:k.P_REFR + 15] = p[k.P_CREF:k.P_CREF + 15]  # one table for both
+    else:
+        head, rtab = k.reference_pack(reference, k.N_PAR + blocks["ptab"].size)
+        p[k.P_REFR:k.P_REFR + 15] = head
+        tables.append(rtab)
     wave, wind, cur, rfb, rfv = pack_environment(p, env)
 
     reals = []
@@ -631,6 +655,7 @@ def pack_run(
     p[k.P_CUTCAP] = cut_cap
     p[k.P_ORDER] = order
     p[k.P_DOP] = 1.0 if dop else 0.0
+    p = append_tables(p, *tables)
     return dict(par=p, wave=wave, wind=wind, cur=cur, rfb=rfb, rfv=rfv, sens=sens,
                 method=opts.method, n_ticks=n_ticks, controller=controller, plant=plant,
                 options=opts, observer=observer, **blocks, **thr, allocator=allocator,
@@ -675,7 +700,7 @@ def stack_runs(packs: Sequence[dict[str, Any]]) -> dict[str, Any]:
     r_max = max(pk["n_thr"] for pk in packs)
     n_cols = k.N_COLS + (3 + k.N_THR_COLS * r_max if r_max else 0)
     return dict(
-        par=np.stack([pk["par"] for pk in packs]),
+        par=pad("par", ()),  # rows differ in length by their reference tables
         wave=pad("wave", (4,)), wind=pad("wind", (3,)), cur=pad("cur", (3,)),
         rfb=pad("rfb", ()), rfv=rfv, sens=pad("sens", (3, 7)),
         cpar=pad("cpar", ()), opar=pad("opar", ()), cini=cini, oini=oini,
@@ -861,7 +886,7 @@ def simulate_sampled_compiled(
     actuators: Actuators | None = None,
     environment: Environment | None = None,
     options: LoopOptions | None = None,
-    reference: Sinusoid | Line | None = None,
+    reference: Sinusoid | Line | Tabulated | None = None,
     observer: Any = None,
     allocator: Any = None,
     thrusters: Any = None,
@@ -872,7 +897,7 @@ def simulate_sampled_compiled(
     ``engine="compiled"``, plus ``method``, ``n_steps`` and ``n_rejected``.
     Raises ``TypeError`` when :func:`uncovered_run` gives a reason (a block
     the compiled loop does not implement, by exact type, or a reference other
-    than Sinusoid/Line), ``ValueError`` for an implicit ``options.method`` or
+    than Sinusoid/Line/Tabulated), ``ValueError`` for an implicit ``options.method`` or
     non-finite initial conditions.
 
     Parameters
@@ -885,7 +910,7 @@ def simulate_sampled_compiled(
         Initial pose (m, m, rad) and body velocity (m/s, m/s, rad/s).
     sensors, actuators, environment, options : optional
         As for ``simulate_sampled``.
-    reference : Sinusoid or Line, optional
+    reference : Sinusoid, Line or Tabulated, optional
         Trajectory the recorded error and the divergence bound use; default
         ``controller.reference``.
     observer : PassiveObserver, ExtendedKalmanFilter or HighGainObserver, optional

@@ -54,6 +54,7 @@ from shiptrack.sim.compiled.sampled_kernels import (  # noqa: E402
     N_IO,
     N_PAR,
     P_H,
+    P_NTAB,
     R_MAX,
     TICK_SIGNATURE,
     controller_input,
@@ -76,7 +77,7 @@ def tick(t, p_, cp_, ncp, op_, nop, cs_, cs_next_, ncs, ob_, ob_next_, nos, io_,
     state (-1: none); ``ap``, ``as``, ``as_next`` the allocator's parameters and states
     (its commands go to ``io[IO_THR:]``).
     """
-    p = carray(p_, (N_PAR,))
+    p = carray(p_, (N_PAR + int(p_[P_NTAB]),))  # with its reference tables
     cp = carray(cp_, (ncp,))
     op = carray(op_, (nop,))
     cs = carray(cs_, (ncs,))

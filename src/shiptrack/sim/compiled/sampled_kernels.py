@@ -193,7 +193,10 @@ P_THR = 206
 P_TPAR = 214
 #: The most thrusters a layout may have in the compiled loop.
 R_MAX = 12
-N_PAR = P_TPAR + _NT * R_MAX
+#: How many numbers follow ``N_PAR`` in a run's parameters: the tables of its tabulated
+#: references (:func:`reference`), appended to the row (0: none).
+P_NTAB = P_TPAR + _NT * R_MAX
+N_PAR = P_NTAB + 1
 
 #: Per-run integers of the blocks (``blk``): the lengths of the controller's and the
 #: observer's parameters and states, the index of the controller's end code in its
@@ -346,15 +349,63 @@ def sincos(x: float) -> tuple[float, float]:
 
 
 @njit(cache=True)
+def reference_table(t: float, par: np.ndarray, o: int, n: int, out: np.ndarray) -> None:
+    """A :class:`~shiptrack.world.mission.Tabulated` reference at ``t`` into ``out`` (as
+    :func:`reference`): the table of ``n`` nodes at ``par[o:]`` (times ``t_0..t_n-1``,
+    then the interpolant's coefficients ``c[k, j, axis]``, ``(n - 1) x 6 x 3``, row-major).
+
+    The same arithmetic, in the same order, as ``Tabulated.evaluate_many``: the interval
+    ``k`` of ``searchsorted(t_i, t, "right") - 1`` clipped to ``[0, n - 2]`` (binary
+    search), ``tau = clip((t - t_k) / h, 0, 1)``, the polynomial ``sum_j c_j tau^j`` and
+    its first two derivatives by Horner's rule, divided by ``h`` and ``h^2``; outside
+    ``[t_0, t_n-1]`` the end pose at rest.
+    """
+    lo = 0
+    hi = n
+    while lo < hi:  # the first node later than t
+        mid = (lo + hi) // 2
+        if par[o + mid] <= t:
+            lo = mid + 1
+        else:
+            hi = mid
+    k = min(max(lo - 1, 0), n - 2)
+    tk = par[o + k]
+    h = par[o + k + 1] - tk
+    tau = min(max((t - tk) / h, 0.0), 1.0)
+    outside = t < par[o] or t > par[o + n - 1]
+    c = o + n + 18 * k
+    for i in range(3):
+        p = par[c + 15 + i]
+        for j in range(4, -1, -1):
+            p = p * tau + par[c + 3 * j + i]
+        dp = 5 * par[c + 15 + i]
+        for j in range(4, 0, -1):
+            dp = dp * tau + j * par[c + 3 * j + i]
+        ddp = 20 * par[c + 15 + i]
+        for j in range(4, 1, -1):
+            ddp = ddp * tau + j * (j - 1) * par[c + 3 * j + i]
+        out[i] = p
+        out[3 + i] = 0.0 if outside else dp / h
+        out[6 + i] = 0.0 if outside else ddp / (h * h)
+
+
+@njit(cache=True)
 def reference(t: float, par: np.ndarray, out: np.ndarray, off: int = P_CREF) -> None:
     """``eta_d, eta_d', eta_d''`` at ``t`` (s) into ``out[0:3], out[3:6], out[6:9]``.
 
     ``eta_d,i = c0_i + c1_i t + a_i sin(w_i t + p_i)`` covers
     :class:`~shiptrack.world.reference.Sinusoid` (``c1 = 0``) and
     :class:`~shiptrack.world.reference.Line` (``a = w = 0``).  m, m, rad.
+    A block whose first number is NaN is a
+    :class:`~shiptrack.world.mission.Tabulated` reference: the next two are the offset
+    of its table in ``par`` and its number of nodes (:func:`reference_table`,
+    :func:`reference_pack`).
     ``off``: ``P_CREF`` (the controller's), ``P_REFR`` (the recorded one), or a block's
     own offset in its parameters.
     """
+    if math.isnan(par[off]):
+        reference_table(t, par, int(par[off + 1]), int(par[off + 2]), out)
+        return
     for i in range(3):
         r, vd, ad, _ = reference_axis(t, par[off + i], par[off + 3 + i], par[off + 6 + i],
                                       par[off + 9 + i], par[off + 12 + i])
@@ -1019,7 +1070,8 @@ def _record_samples(
 def reference_params(ref: object) -> np.ndarray:
     """The 15 numbers of :func:`reference` for a ``Sinusoid`` or ``Line`` (zeros: None).
 
-    ``c0 (3), c1 (3), amplitude (3), omega (3), phase (3)``.
+    ``c0 (3), c1 (3), amplitude (3), omega (3), phase (3)``.  A ``Tabulated`` reference
+    needs room for its table: :func:`reference_pack`.
     """
     from shiptrack.world.reference import Line, Sinusoid
 
@@ -1029,8 +1081,32 @@ def reference_params(ref: object) -> np.ndarray:
         return np.concatenate((ref.offset, np.zeros(3), ref.amplitude, ref.omega, ref.phase))
     if type(ref) is Line:
         return np.concatenate((ref.start, ref.velocity, np.zeros(9)))
-    raise TypeError(f"the compiled loop evaluates Sinusoid and Line references, got "
-                    f"{type(ref).__name__}")
+    raise TypeError(f"the compiled loop evaluates Sinusoid, Line and Tabulated references, "
+                    f"got {type(ref).__name__} (a Tabulated one: reference_pack)")
+
+
+def reference_table_numbers(ref: Any) -> np.ndarray:
+    """The table of a ``Tabulated`` reference as :func:`reference_table` reads it: its
+    ``n`` times, then its interpolant's coefficients ``(n - 1, 6, 3)``, flattened."""
+    return np.concatenate((np.asarray(ref.t, dtype=float),
+                           np.asarray(ref._coef, dtype=float).ravel()))
+
+
+def reference_pack(ref: object, at: int) -> tuple[np.ndarray, np.ndarray]:
+    """The 15 numbers of :func:`reference` and the table to append, for a reference whose
+    table (if any) will start at index ``at`` of the same parameter array.
+
+    ``Sinusoid``, ``Line``, None: :func:`reference_params` and no table.  A
+    :class:`~shiptrack.world.mission.Tabulated` reference (by exact type): ``[NaN, at, n,
+    0...]`` and :func:`reference_table_numbers`.
+    """
+    from shiptrack.world.mission import Tabulated
+
+    if type(ref) is Tabulated:
+        head = np.zeros(15)
+        head[0], head[1], head[2] = math.nan, float(at), float(ref.t.size)
+        return head, reference_table_numbers(ref)
+    return reference_params(ref), np.zeros(0)
 
 
 @njit(cache=True)

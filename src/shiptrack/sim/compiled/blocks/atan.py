@@ -42,7 +42,7 @@ from shiptrack.sim.compiled.sampled_kernels import (
     END_SINGULAR,
     END_T_FINAL,
     reference,
-    reference_params,
+    reference_pack,
 )
 
 __all__ = ["filter_step", "sampled_command", "controller_step", "step", "pack",
@@ -346,8 +346,9 @@ def pack(controller: Any) -> np.ndarray:
     p[A_DROP] = 0.0 if controller.dropout_policy == "predict" else 1.0
     p[A_SING] = 0.0 if controller.singular_policy == "clip" else 1.0
     p[A_MARGIN] = controller.singular_margin
-    p[A_REF:A_REF + 15] = reference_params(controller.reference)
-    return p
+    head, table = reference_pack(controller.reference, N_APAR)  # a table: after N_APAR
+    p[A_REF:A_REF + 15] = head
+    return np.concatenate((p, table))
 
 
 def initial_state() -> np.ndarray:

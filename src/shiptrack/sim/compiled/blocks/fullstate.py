@@ -51,7 +51,7 @@ from shiptrack.sim.compiled.sampled_kernels import (
     END_ESTIMATE_NONFINITE,
     END_T_FINAL,
     reference,
-    reference_params,
+    reference_pack,
 )
 
 __all__ = ["pd_step", "pid_step", "backstepping_step", "pd_law", "backstepping_law",
@@ -239,7 +239,8 @@ def pack(controller: Any, kind: str) -> np.ndarray:
     p[F_M:F_M + 9] = np.asarray(law.vessel.M, dtype=float).ravel()
     p[F_D:F_D + 9] = np.asarray(law.vessel.D, dtype=float).ravel()
     p[F_H] = controller.period
-    p[F_REF:F_REF + 15] = reference_params(law.reference)
+    head, table = reference_pack(law.reference, N_FPAR)  # a table: after N_FPAR
+    p[F_REF:F_REF + 15] = head
     p[F_KP:F_KP + 3] = diag3(law.kp, "kp")
     p[F_KD:F_KD + 3] = diag3(law.kd, "kd")
     if kind == "backstepping":
@@ -251,7 +252,7 @@ def pack(controller: Any, kind: str) -> np.ndarray:
             p[F_AWLIM:F_AWLIM + 3] = law.limit
             p[F_AWTT:F_AWTT + 3] = law.tracking_time
             p[F_MINV:F_MINV + 9] = np.asarray(law.vessel.M_inv, dtype=float).ravel()
-    return p
+    return np.concatenate((p, table))
 
 
 def form(controller: Any, kind: str) -> Any:
