@@ -93,8 +93,9 @@ step lands on it (exact, no dense output).
 Packed run
 ----------
 One run is described by row ``r`` of the arrays ``par`` (scalars, offsets
-``P_*``), ``wave`` (4, n: ``w``, ``k``, ``a 2 rho g Z``, phase), ``wind``
-(3, n: ``2 pi f``, amplitude, phase), ``cur`` (3, n: times, speed,
+``P_*``; after ``N_PAR`` the tables of its tabulated references, ``P_NTAB`` numbers,
+so rows are zero-padded to the longest), ``wave`` (4, n: ``w``, ``k``,
+``a 2 rho g Z``, phase), ``wind`` (3, n: ``2 pi f``, amplitude, phase), ``cur`` (3, n: times, speed,
 direction), ``rfb`` (switch times), ``rfv`` (n, 3: held forces) and ``sens``
 (3 sensors x 7 rows x n: times, available, noise0, noise1, bias0, bias1,
 valid).  The controller's and the observer's compiled forms get their own
