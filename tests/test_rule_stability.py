@@ -100,7 +100,7 @@ def _decay(kind, m, d, T, h, kp, kd, ki, gain=1.0):
 
 #: The built-in sampled scenarios (a new one fails the next test until it is added here).
 SAMPLED = ("realistic-monohull", "realistic-cybership2", "realistic-supply-dp",
-           "realistic-supply-azimuth-dp", "realistic-osv-dp")
+           "realistic-supply-azimuth-dp", "realistic-osv-dp", "dp-box", "survey-lawnmower")
 
 
 def test_every_builtin_sampled_scenario_is_checked():
