@@ -138,6 +138,11 @@ class PathFollowing:
         if not isinstance(self.guidance, LineOfSight):
             raise TypeError(f"guidance must be a LineOfSight, got {type(self.guidance).__name__}")
 
+    @property
+    def rate(self) -> float:
+        """Sample rate ``1 / period``, Hz (as the other controller blocks have)."""
+        return 1.0 / self.period
+
     # Gains (pole placement on the decoupled surge and yaw models).
     @property
     def heading_gains(self) -> tuple[float, float, float]:
@@ -203,7 +208,8 @@ class PathFollowing:
     def describe(self) -> dict[str, Any]:
         kp, kd, ki = self.heading_gains
         kpu, kiu = self.speed_gains
-        return {"law": f"path following, {self.guidance.kind.upper()} guidance",
+        return {"type": self.guidance.kind, "law": f"path following, "
+                f"{self.guidance.kind.upper()} guidance",
                 "lookahead": self.guidance.lookahead, "speed": self.speed,
                 "radius": self.radius, "period": self.period, "inputs": self.inputs,
                 "heading_gains": [kp, kd, ki], "speed_gains": [kpu, kiu],

@@ -22,6 +22,7 @@ from shiptrack.control.baselines import (
     SampledFullState,
 )
 from shiptrack.control.controller import AtanTracking
+from shiptrack.control.guidance import LineOfSight
 from shiptrack.control.nmpc import CASADI_MISSING, NMPCController, require_casadi
 from shiptrack.control.observers import (
     ExtendedKalmanFilter,
@@ -31,6 +32,7 @@ from shiptrack.control.observers import (
     ekf_process_std,
     passive_least_bandwidth,
 )
+from shiptrack.control.path_following import PathFollowing
 from shiptrack.control.sampled import SampledController
 from shiptrack.io import plugin_blocks
 from shiptrack.io.schema import KEYS, ScenarioError
@@ -55,7 +57,7 @@ from shiptrack.world.vessel_library import VesselRecord, layout_thrust
 
 __all__ = ["SampledSetup", "sampled_setup", "layout_actuators", "check_layout_keys",
            "ACTUATOR_KEYS", "bandwidth", "full_state_law", "observer_block",
-           "passive_observer", "controller_choice", "nmpc_controller",
+           "passive_observer", "controller_choice", "nmpc_controller", "los_controller",
            "EKF_POSITION_STD_FLOOR", "EKF_HEADING_STD_FLOOR", "PASSIVE_BIAS_TIME"]
 
 KEYS_DEFAULT = {k: KEYS[k].default for k in ("observer.k2", "observer.k3", "observer.k4",
@@ -189,6 +191,19 @@ def check_layout_keys(cfg: dict[str, Any], given: set[str], record: VesselRecord
         return
     if cfg["simulation.loop"] != "sampled":
         return
+    if layout_thrust(record.layout) is None:  # underactuated: no per-axis model stands for it
+        kind = cfg["controller.type"]
+        if kind != "los":
+            raise ScenarioError("controller.type", f"{kind!r} is a fully actuated law (it "
+                                f"needs a sway force); {vkey} {record.name!r} is declared "
+                                "underactuated (its thrusters give no force both ways on "
+                                'some axis): use controller.type = "los" (path following '
+                                "of a [mission], docs/missions.md)")
+        for key in ACTUATOR_KEYS:
+            if key in given:
+                raise ScenarioError(key, f"{vkey} {record.name!r} has a [[thrusters]] layout, "
+                                    "whose thrusters replace [actuators]; remove [actuators]")
+        return
     try:
         derived = layout_actuators(record.layout)
     except ValueError as exc:
@@ -247,6 +262,9 @@ def sampled_setup(
     try:
         if plugin_blocks.is_plugin("controller", cfg["controller.type"]):
             ctrl = plugin_blocks.build_block(cfg, "controller", nominal, reference, period)
+            observer = observer_block(cfg, omega_b, nominal, period, reference)
+        elif isinstance(law, PathFollowing):  # LOS path following: a sampled block already
+            ctrl = law
             observer = observer_block(cfg, omega_b, nominal, period, reference)
         elif isinstance(law, NMPCController):  # a sampled-data law already; its own
             ctrl = law                        # thruster copy is its actuator_model
@@ -455,6 +473,8 @@ def controller_choice(cfg: dict[str, Any], given: set[str], record: VesselRecord
     loop = cfg["simulation.loop"]
     if plugin_blocks.is_plugin("controller", kind):
         return _plugin_choice(cfg, record, nominal, loop)
+    if kind == "los":
+        return _los_choice(cfg, given, record, nominal, reference)
     if kind == "nmpc":  # its nmpc.* keys are inert for other laws (as controller.k2 is for
         _check_nmpc(cfg, loop)  # a baseline), so one --set serves every controller of compare
     if cfg["observer.type"] != "none":
@@ -505,6 +525,50 @@ def _plugin_choice(cfg: dict[str, Any], record: VesselRecord | None, nominal: Ve
     omega_b = bandwidth(cfg, record, nominal)
     cfg["controller.bandwidth"] = omega_b.tolist()
     return None, omega_b, float(cfg["controller.k2"])
+
+
+def _los_choice(cfg: dict[str, Any], given: set[str], record: VesselRecord | None,
+                nominal: Vessel, reference: Reference) -> tuple[Any, np.ndarray, float]:
+    """``controller_choice`` of ``controller.type = "los"``: checks, then the block.
+
+    Refused, naming the key: the continuous loop, no ``[mission]``, a set-point
+    mission.  An observer (any that gives a state estimate) feeds it; its
+    default bandwidth is the rule's, as for a baseline.
+    """
+    if cfg["simulation.loop"] != "sampled":
+        raise ScenarioError("controller.type", '"los" path following is a sampled-data '
+                            'controller block; set simulation.loop = "sampled"')
+    if not any(k.startswith("mission.") for k in given):
+        raise ScenarioError("mission.waypoints", 'controller.type = "los" follows the '
+                            "waypoints of a [mission]; give one, e.g. mission.waypoints = "
+                            "[[0.0, 0.0], [300.0, 0.0]] (docs/missions.md)")
+    if cfg["mission.type"] != "path":
+        raise ScenarioError("mission.type", 'controller.type = "los" follows the legs of a '
+                            f'path mission; mission.type = "{cfg["mission.type"]}" has '
+                            'set-points, which need a DP controller (e.g. "pd")')
+    omega_b = np.zeros(3)
+    if cfg["observer.type"] != "none":  # the observer's default bandwidth follows PD's rule
+        omega_b = bandwidth(cfg, record, nominal)
+    return los_controller(cfg, nominal, reference), omega_b, float(cfg["controller.k2"])
+
+
+def los_controller(cfg: dict[str, Any], nominal: Vessel, reference: Reference
+                   ) -> PathFollowing:
+    """The :class:`~shiptrack.control.path_following.PathFollowing` block of the
+    ``guidance.*`` keys on the ``[mission]``'s waypoints and speed, tuned on the
+    nominal ``M`` and ``D`` at ``controller.rate``; it records the loop's error
+    against ``reference`` (the mission's time-parameterised path)."""
+    try:
+        law = LineOfSight(cfg["guidance.law"], lookahead=cfg["guidance.lookahead"],
+                          kappa=cfg["guidance.kappa"], gamma=cfg["guidance.gamma"])
+        return PathFollowing(
+            [p[:2] for p in cfg["mission.waypoints"]], cfg["mission.speed"], law,
+            nominal.M, nominal.D, 1.0 / cfg["controller.rate"],
+            radius=cfg["guidance.radius"], heading_bandwidth=cfg["guidance.heading_bandwidth"],
+            speed_bandwidth=cfg["guidance.speed_bandwidth"],
+            filter_gain=cfg["guidance.filter_gain"], reference=reference)
+    except ValueError as exc:
+        raise ScenarioError("guidance", str(exc)) from None
 
 
 def _check_nmpc(cfg: dict[str, Any], loop: str) -> None:

@@ -258,7 +258,12 @@ MISSION_KEYS = {
     "path": {"speed", "accel", "lateral_accel", "turn_radius", "heading"},
     "setpoints": {"hold", "bandwidth", "damping", "speed", "accel", "yaw_rate", "yaw_accel"},
 }
-CONTROLLER_TYPES = ("atan", "pd", "backstepping", "pid", "nmpc")
+CONTROLLER_TYPES = ("atan", "pd", "backstepping", "pid", "nmpc", "los")
+#: The LOS guidance laws of controller.type = "los" (docs/missions.md).
+GUIDANCE_LAWS = ("los", "ilos", "alos")
+#: The fully actuated laws of controller.type: they need a sway force, refused on a vessel
+#: declared underactuated (vessel.underactuated).
+FULLY_ACTUATED_TYPES = ("atan", "pd", "backstepping", "pid", "nmpc")
 #: QP solvers of controller.type = "nmpc" (bundled with CasADi).
 NMPC_QP_SOLVERS = ("hpipm", "qrqp")
 OBSERVER_TYPES = ("none", "passive", "ekf", "high-gain")
@@ -389,7 +394,10 @@ KEYS: dict[str, Key] = {
            '(nonlinear MPC, the nmpc.* keys; sampled loop only, needs the mpc extra). A '
            'baseline gets the true state, or with observer.type the estimate. Or the name '
            'of an installed plugin controller (shiptrack controllers; sampled loop only), '
-           'its parameters in [controller.params] (docs/plugins.md).',
+           'its parameters in [controller.params] (docs/plugins.md). "los": LOS path '
+           'following of the [mission] waypoints (the [guidance] keys; sampled loop only; '
+           'commands no sway force, the one law for an underactuated vessel: '
+           'docs/missions.md).',
            choices=CONTROLLER_TYPES),
         _k("controller.tuning", "str", "scenario", "",
            '"scenario": the atan law uses controller.k2 and a baseline controller.bandwidth '
@@ -469,6 +477,28 @@ KEYS: dict[str, Key] = {
            '"stop" (end as filter_singular).', choices=("clip", "stop")),
         _s("controller.singular_margin", "float", 1e-3, "rad",
            "Distance kept from the filter singularity.", low=0.0, strict=True, high=0.5),
+        _s("guidance.law", "str", "alos", "",
+           'LOS guidance law of controller.type = "los": "los" (plain, no crab-angle '
+           'compensation), "ilos" (integral LOS), "alos" (adaptive LOS, Fossen 2023).',
+           choices=GUIDANCE_LAWS),
+        _s("guidance.lookahead", "float", 10.0, "m", "Lookahead distance Delta.",
+           low=0.0, strict=True, high=PLAUSIBLE_POSITION),
+        _s("guidance.kappa", "float", 0.1, "", "ILOS integral gain kappa.",
+           low=0.0, strict=True, high=1e3),
+        _s("guidance.gamma", "float", 0.0006, "1/(m s)", "ALOS adaptation gain gamma.",
+           low=0.0, strict=True, high=1e3),
+        _s("guidance.radius", "float", 10.0, "m",
+           "Switching radius: the next leg starts when the along-track distance left on "
+           "the leg is below it.", low=0.0, strict=True, high=PLAUSIBLE_POSITION),
+        _s("guidance.heading_bandwidth", "float", 0.3, "rad/s",
+           "Natural frequency of the heading autopilot (pole placement on M33, D33).",
+           low=0.0, strict=True, high=100.0),
+        _s("guidance.speed_bandwidth", "float", 0.2, "rad/s",
+           "Bandwidth of the surge speed loop (pole placement on M11, D11).",
+           low=0.0, strict=True, high=100.0),
+        _s("guidance.filter_gain", "float", 0.5, "1/s",
+           "Gain K_f of the heading-command filter that smooths the step at each switch.",
+           low=0.0, strict=True, high=100.0),
         _s("nmpc.horizon", "int", 40, "periods",
            'Prediction horizon N of controller.type = "nmpc", in controller periods.',
            low=2, high=400),

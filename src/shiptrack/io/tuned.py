@@ -164,12 +164,16 @@ def ran_gains(cfg: dict[str, Any]) -> dict[str, Any]:
 
     The atan law: ``controller.k2`` and ``controller.rate`` (sampled loop); PD, PID,
     backstepping: ``controller.bandwidth`` and ``controller.damping``; NMPC: its
-    ``nmpc.*`` weights and horizon; with an observer also ``observer.bandwidth``.
+    ``nmpc.*`` weights and horizon; LOS path following: its ``guidance.*`` gains;
+    with an observer also ``observer.bandwidth``.
     """
     kind = cfg["controller.type"]
     sampled = cfg["simulation.loop"] == "sampled"
     if kind == "atan":
         keys = ["controller.k2"] + (["controller.rate"] if sampled else [])
+    elif kind == "los":
+        keys = ["guidance.law", "guidance.lookahead", "guidance.kappa", "guidance.gamma",
+                "guidance.heading_bandwidth", "guidance.speed_bandwidth"]
     elif kind == "nmpc":
         keys = ["nmpc.horizon", "nmpc.error_scale", "nmpc.velocity_scale", "nmpc.force_scale",
                 "nmpc.terminal_weight"]

@@ -72,6 +72,10 @@ def controller_label(scenario: Any, *, short: bool = False) -> str:
         about = law.describe()
         return (f"nmpc law (horizon {about['horizon']} periods, {about['solver']}) "
                 f"on the {seen}")
+    if kind in ("los", "ilos", "alos"):  # PathFollowing: no bandwidth, a lookahead
+        about = law.describe()
+        return (f"{kind} path following (lookahead {about['lookahead']:g} m, "
+                f"{about['speed']:g} m/s) on the {seen}")
     bandwidth = np.atleast_1d(scenario.config.get("controller.bandwidth", np.nan))
     width = ", ".join(f"{b:.3g}" for b in bandwidth)
     return f"{kind} law (bandwidth {width} rad/s) on the {seen}"

@@ -64,6 +64,7 @@ from shiptrack.studies import rules
 
 __all__ = [
     "ControllerSpec", "CONTROLLERS", "REFERENCE", "Comparison", "controller_names", "spec_of",
+    "check_actuation", "law_of", "underactuated_vessel",
     "check_names", "seed_plan", "build_scenarios", "compare", "run_compare", "intervals", "paired",
     "markdown", "write_figures", "pareto_points", "pareto_figure", "VERDICT_METRICS", "MAX_SEEDS",
     "LOWER_IS_BETTER", "MIN_EFFECT_PCT", "FIXED_TUNING", "TUNE_BUDGET", "controller_overrides",
@@ -139,6 +140,10 @@ _NMPC_WHY = ("NMPC is a sampled-data law: it solves one optimal-control problem 
              "controller period, with the thrusters of the sampled loop as constraints")
 
 
+_LOS_WHY = ("LOS path following is a sampled-data controller block (guidance, heading "
+            "autopilot and surge loop at controller.rate)")
+
+
 def _baseline(law: str, observer: str | None, what: str) -> ControllerSpec:
     over: dict[str, Any] = {"controller.type": law, "controller.tuning": "bandwidth"}
     name = f"{law}-fullstate"
@@ -186,6 +191,12 @@ CONTROLLERS: dict[str, ControllerSpec] = {c.name: c for c in (
         "ekf-nmpc", {"controller.type": "nmpc", "observer.type": "ekf"},
         "nonlinear MPC fed by an extended Kalman filter on [eta, nu] (the mpc extra)",
         ("sampled",), _NMPC_WHY),
+    *(ControllerSpec(
+        f"{law}-fullstate", {"controller.type": "los", "guidance.law": law},
+        f"LOS path following of the [mission], {what} guidance, on the true state (no sway "
+        "force: the law for an underactuated vessel; the guidance.* keys, docs/missions.md)",
+        ("sampled",), _LOS_WHY)
+      for law, what in (("los", "plain"), ("ilos", "integral"), ("alos", "adaptive"))),
 )}
 
 
@@ -274,6 +285,57 @@ def controller_names() -> list[str]:
     from shiptrack import plugins
 
     return list(CONTROLLERS) + [n for n in plugins.names("controller") if n not in CONTROLLERS]
+
+
+def law_of(name: str) -> str | None:
+    """The built-in ``controller.type`` a ``--controllers`` name runs (the ``atan-*`` names:
+    ``"atan"``); None for a plugin controller."""
+    from shiptrack.io.schema import CONTROLLER_TYPES
+
+    law = spec_of(name).overrides.get("controller.type", "atan")
+    return law if law in CONTROLLER_TYPES else None
+
+
+def underactuated_vessel(scenario: Any) -> str | None:
+    """The name of ``scenario``'s vessel when its thruster layout is declared underactuated
+    (``vessel.underactuated``, or no force both ways on some axis), else None."""
+    from shiptrack.world import vessel_library
+
+    cfg = scenario.config
+    try:
+        record = (vessel_library.load_file(cfg["vessel.file"]) if cfg["vessel.file"]
+                  else vessel_library.load(cfg["vessel.preset"]))
+    except (KeyError, vessel_library.LibraryError):
+        return None
+    layout = record.layout
+    if layout is None:
+        return None
+    if layout.underactuated or vessel_library.layout_thrust(layout) is None:
+        return record.name
+    return None
+
+
+def check_actuation(names: Sequence[str], scenario: Any) -> None:
+    """Refuse a fully actuated law (atan, pd, pid, backstepping, nmpc) on an underactuated
+    vessel, naming the controller and the reason (LOS path following runs on any vessel).
+
+    Raises
+    ------
+    ScenarioError
+        Naming ``--controllers``.
+    """
+    from shiptrack.io.schema import FULLY_ACTUATED_TYPES
+
+    vessel = underactuated_vessel(scenario)
+    if vessel is None:
+        return
+    for n in names:
+        law = law_of(n)
+        if law in FULLY_ACTUATED_TYPES:
+            raise ScenarioError("--controllers", f"{n} is a fully actuated law ({law}: it "
+                                f"commands a sway force), and vessel {vessel!r} is declared "
+                                "underactuated (its thrusters give no sway force); compare "
+                                "los-fullstate, ilos-fullstate or alos-fullstate on it")
 
 
 def _loop_of(scenario: Any) -> str:
@@ -612,6 +674,7 @@ def compare(
                                 "(shiptrack controllers); compare sets it per controller")
     base = load_scenario(scenario, user)
     names = check_names(names, _loop_of(base))
+    check_actuation(names, base)
     plan = seed_plan(base, seeds, batch_seed)
     if plan.derived:
         clash = sorted(set(user) & set(plan.keys))
