@@ -48,7 +48,10 @@ REDUCED_MARGIN = {("realistic-osv-dp", 2): 1.3}
 
 
 def _sampled_scenarios() -> list[str]:
-    return [n for n in builtin_names() if load_scenario(n).sampled is not None]
+    """The sampled built-ins a PD/PID can fly: not those of an underactuated vessel
+    (controller.type = "los", which refuses every fully actuated law)."""
+    return [n for n in builtin_names() if (sc := load_scenario(n)).sampled is not None
+            and sc.config["controller.type"] != "los"]
 
 
 def _continuous(m, d, T, h, kp, kd, ki, gain=1.0):
