@@ -176,6 +176,12 @@ def free_parameters(cfg: Mapping[str, Any]) -> list[Param]:
     records the rule's ``controller.bandwidth`` and ``observer.bandwidth``).
     """
     kind, obs = cfg["controller.type"], cfg["observer.type"]
+    if kind == "los":  # its gains are guidance.*, not controller.bandwidth: no space yet
+        from shiptrack.io.schema import ScenarioError
+
+        raise ScenarioError("controller.type", '"los" path following has no tuning space '
+                            "yet (its gains are the guidance.* keys); set them by hand "
+                            "(docs/missions.md)")
     if kind == "atan":
         return [Param("controller.k2", None, -math.inf, 0.0, False)]
     if kind == "nmpc":
