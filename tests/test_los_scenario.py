@@ -116,3 +116,20 @@ def test_compare_runs_los_rows_on_the_otter():
                    figures=False)
     assert list(comp.rows["status"]) == ["ok", "ok"]
     assert comp.reference == "los-fullstate"
+
+
+def test_los_takes_an_observer_estimate():
+    from shiptrack.control.observers import ExtendedKalmanFilter
+
+    sc = scenario_from_dict({**LOS, "observer.type": "ekf", "gnss.noise_std": 0.5,
+                             "compass.noise_std": 0.01})
+    assert isinstance(sc.sampled.controller, PathFollowing)
+    assert isinstance(sc.sampled.observer, ExtendedKalmanFilter)
+
+
+def test_tune_refuses_los_naming_the_key():
+    from shiptrack.studies.tune import free_parameters
+
+    with pytest.raises(ScenarioError) as err:
+        free_parameters({"controller.type": "los", "observer.type": "none"})
+    assert err.value.where == "controller.type"
