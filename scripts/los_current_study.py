@@ -17,7 +17,7 @@ Usage::
     PYTHONPATH=src python scripts/los_current_study.py [N] [SEED] [--jobs J]
 
 (docs/missions.md, "Path following (LOS)").  Each run is one readable
-sampled-loop run of about 500 s simulated (about a minute of CPU here).
+sampled-loop run of 680 s simulated (about a minute of CPU here).
 """
 
 from __future__ import annotations
