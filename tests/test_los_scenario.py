@@ -133,3 +133,19 @@ def test_tune_refuses_los_naming_the_key():
     with pytest.raises(ScenarioError) as err:
         free_parameters({"controller.type": "los", "observer.type": "none"})
     assert err.value.where == "controller.type"
+
+
+def test_otter_waypoints_compiled_matches_readable_over_60_s():
+    """The compiled loop runs LOS (sim/compiled/blocks/los.py), the mission's table and the
+    Otter's allocation: within 1e-6 m of the readable loop over 60 s (issue 21's test)."""
+    from shiptrack import simulate
+
+    runs = {e: simulate(load_scenario("otter-waypoints", {"simulation.t_final": 60.0,
+                                                          "simulation.engine": e}))
+            for e in ("reference", "fast")}
+    assert runs["fast"].stats["engine"] == "compiled"
+    assert runs["reference"].stats["engine"] != "compiled"
+    assert all(r.status.value == "ok" for r in runs.values())
+    gap = np.max(np.abs(runs["reference"].eta[:, :2] - runs["fast"].eta[:, :2]))
+    assert gap < 1e-6
+    assert np.max(np.abs(runs["fast"].tau_command[:, 1])) == 0.0
