@@ -266,7 +266,9 @@ def test_a_failing_allocator_ends_the_run_with_a_status_not_an_exception():
                          actuators=object(), allocator=Failing(), thrusters=s.thrusters)
 
 
-def test_an_underactuated_layout_is_exit_2_naming_the_vessel_file(tmp_path):
+def test_a_fully_actuated_law_on_an_underactuated_layout_is_exit_2(tmp_path):
+    """The scenario's PID on a vessel declared underactuated: refused naming the law's key
+    (only LOS path following flies such a vessel, docs/missions.md)."""
     text = (vessel_library._vessel_dir() / "supply-vessel-dp.toml").read_text()
     head = text[:text.index("\n[[thrusters]]") + 1].replace(
         '[vessel]\n', '[vessel]\nunderactuated = true\n', 1)
@@ -281,4 +283,4 @@ def test_an_underactuated_layout_is_exit_2_naming_the_vessel_file(tmp_path):
                                                  f'file = "{path.as_posix()}"'))
     with pytest.raises(ScenarioError) as err:
         shiptrack.load_scenario(str(file))
-    assert err.value.where == "vessel.file" and "underactuated" in err.value.problem
+    assert err.value.where == "controller.type" and "underactuated" in err.value.problem
