@@ -248,3 +248,18 @@ def test_c_reference_outside_a_checkout_is_skipped_by_name(tmp_path, monkeypatch
     (tmp_path / "src" / bench.C_SOURCE).write_text("/* stand-in */\n")
     monkeypatch.setenv(bench.BENCH_DIR_ENV, str(tmp_path / "src"))
     assert bench._bench_dir() == tmp_path / "src"
+
+
+def test_supply_dp_target_reads_the_median_of_a_200_s_compiled_run():
+    """Issue 20's target: a compiled 200 s realistic-supply-dp run under 0.3 s (median)."""
+    from shiptrack.studies.bench import _targets
+
+    def res(median):
+        return {"realistic": {"single": [{
+            "scenario": "realistic-supply-dp", "t_final_s": 200.0,
+            "compiled": {"min_s": 0.1, "median_s": median}}],
+            "batch": {"runs": 4, "cores": 1, "scaling": {"passes": 1}}}}
+
+    key = "realistic realistic-supply-dp (200 s) compiled warm median < 0.3 s"
+    assert _targets(res(0.25)) == {key: True}
+    assert _targets(res(0.35)) == {key: False}

@@ -601,7 +601,9 @@ def _realistic_single(cfg: BenchConfig, log) -> list[dict[str, Any]]:
     """Each built-in realistic scenario, warm, in this process: compiled against readable.
 
     Both at their own horizon (monohull 200 s, CyberShip II 120 s) and, for
-    CyberShip II, stretched to 200 s, the horizon of the target.
+    CyberShip II, stretched to 200 s, the horizon of the target; and
+    ``realistic-supply-dp`` (thrusters and QP allocation) over 200 s, compiled
+    only, for issue 20's target of under 0.3 s.
     """
     from shiptrack.sim.engine import simulate
 
@@ -609,6 +611,7 @@ def _realistic_single(cfg: BenchConfig, log) -> list[dict[str, Any]]:
     cases = [(name, None) for name in REALISTIC]
     if cfg.realistic_t_final is None:
         cases.append(("realistic-cybership2", 200.0))
+        cases.append(("realistic-supply-dp", 200.0))
     for name, horizon in cases:
         fast_pb = _realistic_problem(name, cfg, "fast", horizon)
         simulate(fast_pb)  # warm: load the kernels
@@ -1078,7 +1081,11 @@ def _targets(res: dict) -> dict[str, Any]:
     real = res.get("realistic")
     if real:
         for row in real["single"]:
-            if row["t_final_s"] >= 199.0:
+            if row["t_final_s"] >= 199.0 and row["scenario"] == "realistic-supply-dp":
+                # Issue 20: thrusters, allocation and the sea state, median of the repeats.
+                t["realistic realistic-supply-dp (200 s) compiled warm median < 0.3 s"] = (
+                    row["compiled"]["median_s"] < 0.3)
+            elif row["t_final_s"] >= 199.0:
                 t[f"realistic {row['scenario']} (200 s) compiled warm < 0.2 s"] = (
                     row["compiled"]["min_s"] < 0.2)
             if "speedup" in row:
