@@ -16,7 +16,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-__all__ = ["export_fmu", "gain_keys", "BLOCKS", "FMI_MISSING"]
+__all__ = ["export_fmu", "gain_keys", "BLOCKS", "LAYOUT_BLOCKS", "FMI_MISSING"]
 
 #: The blocks an FMU can hold: ``block: (class in fmu_slaves, what it is)``.
 BLOCKS = {
@@ -26,6 +26,18 @@ BLOCKS = {
     "controller": ("ControllerSlave", "the controller with its observer: inputs the measured "
                    "position and heading and the reference, output the commanded tau, "
                    "parameters the gains"),
+}
+#: The blocks' descriptions with a thruster layout (``{r}``: the number of thrusters): the
+#: allocator is the controller's, the thrusters' dynamics the plant's (docs/fmi.md).
+LAYOUT_BLOCKS = {
+    "plant": ("the vessel with its environment, its {r} thrusters (shaft and angle dynamics) "
+              "and sensors (noise on, the scenario's seeds): inputs the per-thruster commands "
+              "thrust_cmd_k and angle_cmd_k, outputs eta, nu, the delivered force, each "
+              "thruster's thrust, shaft speed, angle, power and energy, and the measurements"),
+    "controller": ("the controller with its observer and the thrust allocation: inputs the "
+                   "measured position and heading and the reference, outputs the demand "
+                   "tau_cmd and the allocator's commands thrust_cmd_k and angle_cmd_k to the "
+                   "{r} thrusters, parameters the gains"),
 }
 #: References the FMU's script holds to its own module dict: the instantiations one
 #: process may make (pythonfmu 0.7.0's shim drops one reference per instantiation).
@@ -101,7 +113,9 @@ def export_fmu(source: str | Path, block: str, out: str | Path,
     source : str or Path
         A built-in scenario name or a ``.toml`` file, as for
         :func:`~shiptrack.io.scenario.load_scenario`: a sampled-data scenario
-        (``simulation.loop = "sampled"``) with per-axis actuators (no thruster layout).
+        (``simulation.loop = "sampled"``), with per-axis actuators or a thruster
+        layout (``[[thrusters]]``: the allocator goes into the controller FMU, the
+        thrusters' dynamics into the plant FMU, :data:`LAYOUT_BLOCKS`).
     block : {"plant", "controller"}
     out : path
         The ``.fmu`` file to write (replaced if it exists).
@@ -117,7 +131,7 @@ def export_fmu(source: str | Path, block: str, out: str | Path,
     Raises
     ------
     ValueError
-        For an unknown block, a scenario that is not sampled or has a thruster layout.
+        For an unknown block or a scenario that is not sampled.
     ScenarioError
         For a bad scenario (as ``load_scenario``).
     ImportError
@@ -138,9 +152,6 @@ def export_fmu(source: str | Path, block: str, out: str | Path,
     if setup is None:
         raise ValueError("scenario: an FMU holds a block of the sampled-data loop; set "
                          "simulation.loop = \"sampled\"")
-    if setup.thrusters is not None:
-        raise ValueError("scenario: a vessel with a thruster layout ([[thrusters]]) cannot "
-                         "be exported yet; the FMU's plant has per-axis actuators")
     try:
         from pythonfmu import FmuBuilder
     except ImportError as exc:
@@ -161,12 +172,18 @@ def export_fmu(source: str | Path, block: str, out: str | Path,
     flat = {k: _plain(v) for k, v in scenario.config.items() if v is not None}
     out = Path(out)
     cls, what = BLOCKS[block]
+    thrusters = setup.thrusters
+    if thrusters is not None:
+        what = LAYOUT_BLOCKS[block].format(r=len(thrusters.names))
     name = "".join(p.capitalize() for p in str(scenario.name).replace("_", "-").split("-"))
     model_name = f"Shiptrack{name}{block.capitalize()}"
     config = {
         "overrides": extra, "block": block, "model_name": model_name,
         "period": float(setup.controller.period), "t_final": float(setup.options.t_final),
         "gyro": setup.sensors.gyro is not None,
+        "thrusters": None if thrusters is None else list(thrusters.names),
+        "thruster_angles": (None if thrusters is None
+                            else [float(a) for a in thrusters.initial_state().angle]),
         "gains": [[key, index, unit, doc, float(flat[key] if index is None else flat[key][index])]
                   for key, index, unit, doc in gain_keys(flat)] if block == "controller" else [],
         "shiptrack_version": version(),

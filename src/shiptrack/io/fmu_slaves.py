@@ -18,13 +18,19 @@ compute is the readable sampled loop's own code
   :func:`~shiptrack.sim.sampled_loop.integrate_hold`; the outputs after it are
   the true ``eta``, ``nu``, the applied force and the newest sensor samples at
   ``t + dt`` (``_read_sensors``, NaN: no new sample), exactly what the sampled loop
-  reads at the tick.
+  reads at the tick.  With a thruster layout its inputs are the per-thruster
+  commands ``thrust_cmd_k``, ``angle_cmd_k`` instead, held through the thrusters'
+  dynamics (``ThrusterDynamics.segment``), and it also outputs each thruster's
+  thrust, shaft speed, angle, power and energy.
 * :class:`ControllerSlave` (``--block controller``): the controller with its
   observer.  ``doStep(t, dt)`` samples the inputs (the measurement at ``t`` and the
   reference at ``t``), runs :func:`~shiptrack.sim.sampled_loop.control_tick` and
   outputs the command to hold over ``[t, t + dt)``: a discrete controller with a
-  zero-order hold.  Couple it Gauss-Seidel, controller before plant, at the
-  controller period (``DefaultExperiment.stepSize``).
+  zero-order hold.  With a thruster layout it also runs the scenario's allocator
+  (``allocator.step``, as the sampled loop does after the tick) and outputs the
+  per-thruster commands: the actuator commands cross the interface, as between
+  a DP controller and its thrusters (``docs/fmi.md``).  Couple it Gauss-Seidel,
+  controller before plant, at the controller period (``DefaultExperiment.stepSize``).
 
 Communication points within ``1e-9`` periods of a multiple ``n h`` of the
 controller period are taken as ``n h`` exactly, so a master that accumulates
@@ -146,23 +152,41 @@ class _Slave(Fmi2Slave):
             self._values[name] = float(value)
 
 
-def _sig(name: str) -> tuple[str, str]:
-    from shiptrack.sim.signals import SIGNALS
+def _sig(name: str, thruster: str | None = None) -> tuple[str, str]:
+    """``(description, unit)`` of a signal of the vocabulary (``thrust_3``: its family),
+    with the thruster's name for a per-thruster signal."""
+    from shiptrack.sim.signals import signal
 
-    s = SIGNALS[name]
-    return s.long_name.replace(" (sampled loop only)", ""), s.units
+    s = signal(name)
+    what = (s.long_name.replace(" (sampled loop only, with a thruster layout)", "")
+            .replace(" (sampled loop only)", ""))
+    return (what if thruster is None else f"{what} ({thruster})"), s.units
+
+
+def _per_thruster(family: str, names: list[str]) -> tuple[str, ...]:
+    """The FMU variables ``family_1 .. family_r`` of a layout's thrusters, in its order."""
+    return tuple(f"{family}_{k}" for k in range(1, len(names) + 1))
 
 
 _ETA_NU = ("x", "y", "psi", "u", "v", "r")
 _TAU_CMD = ("tau_cmd_u", "tau_cmd_v", "tau_cmd_r")
 _TAU = ("tau_u", "tau_v", "tau_r")
+#: The plant FMU's per-thruster output families (with a thruster layout).
+_THRUSTER_OUTPUTS = ("thrust", "shaft_speed", "angle", "power", "energy")
 
 
 class PlantSlave(_Slave):
     """The vessel, its environment, actuators and sensors as a co-simulation slave.
 
-    Inputs ``tau_cmd_u, tau_cmd_v, tau_cmd_r`` (N, N, N m); outputs ``x, y, psi, u, v,
-    r``, the applied ``tau_u, tau_v, tau_r`` and the measurements ``x_meas, y_meas,
+    Per-axis actuators: inputs ``tau_cmd_u, tau_cmd_v, tau_cmd_r`` (N, N, N m).
+    A thruster layout (``[[thrusters]]``, r thrusters in the layout's order): inputs
+    the allocator's commands ``thrust_cmd_1..r`` (N) and ``angle_cmd_1..r`` (rad),
+    held over the step, through the thrusters' shaft and angle dynamics
+    (:class:`~shiptrack.world.propulsion.ThrusterDynamics`); extra outputs per
+    thruster ``thrust_k`` (N), ``shaft_speed_k`` (rev/s), ``angle_k`` (rad),
+    ``power_k`` (W) and ``energy_k`` (J, the shaft energy since the start), and the
+    total ``power`` (W).  Outputs in both cases: ``x, y, psi, u, v, r``, the applied
+    (delivered) ``tau_u, tau_v, tau_r`` and the measurements ``x_meas, y_meas,
     psi_meas`` (and ``r_meas`` with a gyro; NaN: no new sample).  Parameter
     ``t_horizon``: the length of the seeded realisations of the sea and the sensors
     (s; the scenario's ``simulation.t_final``, which the native run uses).
@@ -172,12 +196,33 @@ class PlantSlave(_Slave):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
-        for name in _TAU_CMD:
-            self._real(name, Fmi2Causality.input, *_sig(name))
+        names = self._config.get("thrusters")
+        self._thruster_names: list[str] = list(names or [])
+        if names:
+            angles = self._config["thruster_angles"]
+            self._inputs = _per_thruster("thrust_cmd", names) + _per_thruster("angle_cmd", names)
+            for name, thruster in zip(self._inputs[:len(names)], names):
+                self._real(name, Fmi2Causality.input, *_sig(name, thruster))
+            for k, (name, thruster) in enumerate(zip(self._inputs[len(names):], names)):
+                self._real(name, Fmi2Causality.input, *_sig(name, thruster), start=angles[k])
+        else:
+            self._inputs = _TAU_CMD
+            for name in _TAU_CMD:
+                self._real(name, Fmi2Causality.input, *_sig(name))
         self._meas = ("x_meas", "y_meas", "psi_meas") + (
             ("r_meas",) if self._config.get("gyro") else ())
         for name in _ETA_NU + _TAU + self._meas:
             self._real(name, Fmi2Causality.output, *_sig(name))
+        self._thruster_out: dict[str, tuple[str, ...]] = {}
+        if names:
+            for family in _THRUSTER_OUTPUTS:
+                self._thruster_out[family] = _per_thruster(family, names)
+                for name, thruster in zip(self._thruster_out[family], names):
+                    what, unit = ((f"shaft energy of thruster k since the start, the integral "
+                                   f"of its shaft power ({thruster})", "J")
+                                  if family == "energy" else _sig(name, thruster))
+                    self._real(name, Fmi2Causality.output, what, unit)
+            self._real("power", Fmi2Causality.output, *_sig("power"))
         self._real("t_horizon", Fmi2Causality.parameter,
                    "length of the seeded realisations of the sea and the sensors", "s",
                    float(self._config["t_final"]), Fmi2Variability.fixed)
@@ -190,9 +235,11 @@ class PlantSlave(_Slave):
         horizon = self._values["t_horizon"]
         scenario = self._scenario({"simulation.t_final": horizon})
         setup = scenario.sampled
-        if setup is None or setup.thrusters is not None:
-            raise ValueError("the plant FMU runs a sampled scenario with per-axis actuators "
-                             "(no thruster layout)")
+        layout = None if setup is None or setup.thrusters is None else list(setup.thrusters.names)
+        if setup is None or layout != (self._thruster_names or None):
+            raise ValueError("the plant FMU's scenario changed: a sampled scenario with "
+                             f"thrusters {self._thruster_names or 'none'} was exported, its "
+                             f"resources give {layout or 'none'}")
         self._setup = setup
         self._plant = (setup.plant if isinstance(setup.plant, Plant)
                        else Plant.from_vessel(setup.plant))
@@ -211,8 +258,13 @@ class PlantSlave(_Slave):
         self._history = _History(self._y.copy())
         act = setup.actuators
         self._applied = np.zeros(3) if act is None else act.initial_state()
+        if setup.thrusters is not None:
+            self._tstate = setup.thrusters.initial_state()
+            self._energy = np.zeros(len(self._thruster_names))
+            self._publish_thrusters()
+        else:
+            self._set_outputs(_TAU, self._applied)
         self._publish(0.0)
-        self._set_outputs(_TAU, self._applied)
 
     def _publish(self, t: float) -> None:
         from shiptrack.sim.sampled_loop import _read_sensors
@@ -227,15 +279,46 @@ class PlantSlave(_Slave):
             values.append(math.nan if meas.yaw_rate is None else meas.yaw_rate)
         self._set_outputs(self._meas, values)
 
+    def _publish_thrusters(self) -> None:
+        """The thrusters' outputs at their state now: thrust, speed, angle, power, the
+        force they deliver (the start of a hold from this state, ``s = 0``)."""
+        from shiptrack.world.propulsion import ThrusterCommand
+
+        dyn, state = self._setup.thrusters, self._tstate
+        now = dyn.segment(state, ThrusterCommand(np.zeros(state.speed.size), state.angle), 0.0)
+        power = now.power(0.0)
+        out = self._thruster_out
+        self._set_outputs(out["thrust"], now.thrust(0.0))
+        self._set_outputs(out["shaft_speed"], now.speed(0.0))
+        self._set_outputs(out["angle"], now.angle(0.0))
+        self._set_outputs(out["power"], power)
+        self._set_outputs(out["energy"], self._energy)
+        self._values["power"] = float(np.sum(power))
+        self._set_outputs(_TAU, now(0.0))
+
+    def _command(self, step_size: float) -> tuple[Any, np.ndarray]:
+        """The hold of this step: the actuators' (or thrusters') segment, the held command."""
+        values = np.array([self._values[n] for n in self._inputs])
+        if self._setup.thrusters is not None:
+            from shiptrack.world.propulsion import ThrusterCommand
+
+            r = len(self._thruster_names)
+            cmd = ThrusterCommand(thrust=values[:r], angle=values[r:])
+            return self._setup.thrusters.segment(self._tstate, cmd, step_size), np.zeros(3)
+        act = self._setup.actuators
+        return (None if act is None else act.segment(self._applied, values, step_size)), values
+
     def do_step(self, current_time: float, step_size: float) -> bool:
         from shiptrack.sim.sampled_loop import integrate_hold
 
         h = self._h
         t = _snap(current_time, h)
         t1 = _snap(current_time + step_size, h)
-        command = np.array([self._values[n] for n in _TAU_CMD])
-        act = self._setup.actuators
-        seg = None if act is None else act.segment(self._applied, command, step_size)
+        try:
+            seg, command = self._command(step_size)
+        except ValueError as exc:  # a non-finite thrust command
+            self.log(f"plant step [{t:.6g}, {t1:.6g}] s refused its inputs: {exc}")
+            return False
         y, _, failed, too_fast = integrate_hold(self._plant, self._env, self._opts, seg,
                                                 command, self._y, t, t1, self._history)
         if failed or too_fast:
@@ -244,10 +327,16 @@ class PlantSlave(_Slave):
             return False
         self._y = y
         self._history.prune(t1 - self._max_latency - h)
-        if seg is not None:
+        if self._setup.thrusters is not None:
+            self._energy = self._energy + seg.energy()
+            self._tstate = seg.end
+            self._publish_thrusters()
+        elif seg is not None:
             self._applied = seg.end
+            self._set_outputs(_TAU, self._applied)
+        else:
+            self._set_outputs(_TAU, command)
         self._publish(t1)
-        self._set_outputs(_TAU, self._applied if seg is not None else command)
         return True
 
 
@@ -291,14 +380,16 @@ def _with_reference(block: Any, reference: Any) -> Any:
 
 
 class ControllerSlave(_Slave):
-    """The controller with its observer as a co-simulation slave.
+    """The controller with its observer (and allocator) as a co-simulation slave.
 
     Inputs the measurement ``x_meas, y_meas, psi_meas`` (and ``r_meas`` with a gyro;
     NaN: no new sample) and the reference ``x_d, y_d, psi_d`` with its first and
     second derivatives (:data:`REFERENCE_INPUTS`); output the command ``tau_cmd_u,
-    tau_cmd_v, tau_cmd_r``; parameters the scenario's gains (their scenario keys,
-    ``controller.k2``...) and ``use_reference_inputs`` (false: the scenario's own
-    reference trajectory).
+    tau_cmd_v, tau_cmd_r`` (with a thruster layout: the demand) and, with a thruster
+    layout, the scenario's allocator's commands to the r thrusters ``thrust_cmd_1..r``
+    (N) and ``angle_cmd_1..r`` (rad), which the plant FMU takes; parameters the
+    scenario's gains (their scenario keys, ``controller.k2``...) and
+    ``use_reference_inputs`` (false: the scenario's own reference trajectory).
     """
 
     block = "controller"
@@ -313,6 +404,14 @@ class ControllerSlave(_Slave):
             self._real(name, Fmi2Causality.input, what, unit)
         for name in _TAU_CMD:
             self._real(name, Fmi2Causality.output, *_sig(name))
+        names = self._config.get("thrusters")
+        self._thruster_names: list[str] = list(names or [])
+        self._commands: tuple[str, ...] = ()
+        if names:  # the allocation stack is the controller's: per-thruster commands out
+            self._commands = _per_thruster("thrust_cmd", names) + _per_thruster("angle_cmd",
+                                                                                names)
+            for name, thruster in zip(self._commands, names + names):
+                self._real(name, Fmi2Causality.output, *_sig(name, thruster))
         self._gains: dict[str, tuple[str, int | None, float]] = {}
         for key, index, unit, what, value in self._config["gains"]:
             name = key if index is None else f"{key}[{index + 1}]"
@@ -351,6 +450,17 @@ class ControllerSlave(_Slave):
             controller = _with_reference(controller, self._reference)
         self._controller, self._observer = controller, observer
         self._state = control_initial(controller, observer)
+        self._allocator = None
+        if self._thruster_names:
+            names = None if setup.thrusters is None else list(setup.thrusters.names)
+            if names != self._thruster_names:
+                raise ValueError("the controller FMU's scenario changed: thrusters "
+                                 f"{self._thruster_names} were exported, its resources "
+                                 f"give {names or 'none'}")
+            self._allocator = setup.allocator
+            self._astate = self._allocator.initial_state()
+            self._set_outputs(self._commands, np.concatenate((self._astate.thrust,
+                                                              self._astate.angles)))
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         from shiptrack.blocks import Measurement
@@ -371,4 +481,11 @@ class ControllerSlave(_Slave):
             self.log(f"controller returned a command of shape {command.shape} at t = {t:.6g} s")
             return False
         self._set_outputs(_TAU_CMD, command)
+        if self._allocator is not None:
+            try:
+                alloc, self._astate = self._allocator.step(self._astate, command, t)
+            except (RuntimeError, ValueError, ArithmeticError) as exc:  # e.g. the QP solver
+                self.log(f"allocation failed at t = {t:.6g} s: {exc}")
+                return False
+            self._set_outputs(self._commands, np.concatenate((alloc.thrust, alloc.angle)))
         return True

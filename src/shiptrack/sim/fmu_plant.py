@@ -14,6 +14,14 @@ tick: observer, controller, the force the observer is fed).  At each tick ``t_n`
 2. the controller side's tick;
 3. set the inputs ``tau_cmd_u, tau_cmd_v, tau_cmd_r`` and ``doStep(t_n, h)``.
 
+With a thruster layout (``allocator=`` and ``thrusters=``, as for
+``simulate_sampled``) the controller side also allocates, as the sampled loop
+does: step 3 sets the allocator's per-thruster commands ``thrust_cmd_1..r`` (N)
+and ``angle_cmd_1..r`` (rad) instead, the inputs of shiptrack's plant FMU of such
+a scenario, whose thrusters' dynamics are inside the FMU; its ``thrust_k``,
+``shaft_speed_k``, ``angle_k``, ``power_k`` and ``energy_k`` outputs, where it has
+them, fill ``result.thrusters`` and ``stats["energy"]``.
+
 The FMU of any tool fits if its variables have these names (``names=`` maps
 others).  The sea, actuators and sensors are the FMU's business: shiptrack's plant
 FMU (:func:`shiptrack.io.fmu.export_fmu`, ``--block plant``) carries the scenario's,
@@ -85,8 +93,74 @@ class _CoSimFMU:
             shutil.rmtree(self._dir, ignore_errors=True)
 
 
+class _Allocation:
+    """The controller side's thrust allocation against a plant FMU with thrusters.
+
+    ``allocator`` turns each tick's demand into per-thruster commands, set as the
+    FMU's ``thrust_cmd_k``, ``angle_cmd_k``; ``thrusters`` (the layout the allocator
+    allocates for) gives the names, ``B(alpha_c) f_c`` and the thrust limits of the
+    record; the FMU's ``thrust_k``... outputs are read where it has them (NaN else).
+    """
+
+    _READ = ("thrust", "shaft_speed", "angle", "power")
+
+    def __init__(self, allocator: Any, thrusters: Any, plant: _CoSimFMU) -> None:
+        self.allocator, self.thrusters = allocator, thrusters
+        self.state = allocator.initial_state()
+        r = len(thrusters.names)
+        ks = range(1, r + 1)
+        names = [f"thrust_cmd_{k}" for k in ks] + [f"angle_cmd_{k}" for k in ks]
+        missing = [n for n in names if n not in plant.refs]
+        if missing:
+            raise ValueError(f"fmu: {plant.path} has no variable {', '.join(missing)} (the "
+                             f"per-thruster commands of a layout of {r} thrusters)")
+        self.vr_in = plant.vrs(tuple(names))
+        self.vr_read = {f: plant.vrs(tuple(f"{f}_{k}" for k in ks)) for f in self._READ
+                        if all(f"{f}_{k}" in plant.refs for k in ks)}
+        energy = tuple(f"energy_{k}" for k in ks)
+        self.vr_energy = plant.vrs(energy) if all(n in plant.refs for n in energy) else None
+        self.rec: dict[str, list] = {k: [] for k in ("tau_allocated", "thrust_cmd",
+                                                     "angle_cmd", *self._READ)}
+        self.time_limit = np.zeros(r)
+
+    def step(self, fmu: Any, command: np.ndarray, t: float) -> Any:
+        """Allocate ``command`` at ``t``, record the tick, return the thruster command."""
+        tcmd, self.state = self.allocator.step(self.state, command, t)
+        rec = self.rec
+        rec["tau_allocated"].append(np.asarray(self.thrusters.force(tcmd.thrust, tcmd.angle)))
+        rec["thrust_cmd"].append(np.array(tcmd.thrust, dtype=float))
+        rec["angle_cmd"].append(np.array(tcmd.angle, dtype=float))
+        r = len(self.thrusters.names)
+        for family in self._READ:
+            vr = self.vr_read.get(family)
+            rec[family].append(np.array(fmu.getReal(vr)) if vr else np.full(r, np.nan))
+        return tcmd
+
+    def hold(self, fmu: Any, tcmd: Any, h: float) -> None:
+        """Set the commands for the hold that follows (and count the time at the limit)."""
+        self.time_limit += h * self.thrusters.at_limit(tcmd)
+        fmu.setReal(self.vr_in, [float(v) for v in np.concatenate((tcmd.thrust, tcmd.angle))])
+
+    def stats(self, fmu: Any) -> dict[str, Any]:
+        from shiptrack.blocks import report_of
+
+        r = len(self.thrusters.names)
+        energy = (np.array(fmu.getReal(self.vr_energy)) if self.vr_energy
+                  else np.full(r, np.nan))
+        return dict(thrusters=list(self.thrusters.names), energy=energy,
+                    time_at_limit=self.time_limit, allocation=describe(self.allocator),
+                    **{f"allocation.{k}": v for k, v in
+                       report_of(self.allocator, self.state).counters.items()})
+
+    def arrays(self, n: int) -> dict[str, np.ndarray]:
+        r = len(self.thrusters.names)
+        return {k: (np.array(v[:n], dtype=float) if v else
+                    np.zeros((0, 3 if k == "tau_allocated" else r)))
+                for k, v in self.rec.items()}
+
+
 def _names(names: Mapping[str, tuple[str, ...]] | None, refs: Mapping[str, int],
-           path: Path) -> dict[str, tuple[str, ...]]:
+           path: Path, layout: bool = False) -> dict[str, tuple[str, ...]]:
     out = {k: tuple(v) for k, v in PLANT_NAMES.items()}
     for role, given in (names or {}).items():
         if role not in PLANT_NAMES:
@@ -95,7 +169,7 @@ def _names(names: Mapping[str, tuple[str, ...]] | None, refs: Mapping[str, int],
             raise ValueError(f"names[{role!r}]: give {len(PLANT_NAMES[role])} names, in the "
                              f"order {PLANT_NAMES[role]}")
         out[role] = tuple(given)
-    for role in ("inputs", "state"):
+    for role in ("state",) if layout else ("inputs", "state"):
         missing = [n for n in out[role] if n not in refs]
         if missing:
             raise ValueError(f"fmu: {path} has no variable {', '.join(missing)} "
@@ -108,6 +182,7 @@ def simulate_fmu_plant(
     t_final: float = 60.0, divergence_bound: float = 1e4,
     names: Mapping[str, tuple[str, ...]] | None = None,
     parameters: Mapping[str, float] | None = None,
+    allocator: Any = None, thrusters: Any = None,
 ) -> SampledResult:
     """Run the sampled loop with a co-simulation FMU as the plant (module docstring).
 
@@ -128,13 +203,20 @@ def simulate_fmu_plant(
         The FMU's variable names per role of :data:`PLANT_NAMES`, where they differ.
     parameters : mapping, optional
         Real start values to set before initialisation (``{name: value}``).
+    allocator, thrusters : Allocator, ThrusterDynamics, optional
+        A thruster layout, given together (as for ``simulate_sampled``): the
+        allocator runs on the controller side each tick and its commands are the
+        FMU's inputs ``thrust_cmd_k``, ``angle_cmd_k``; ``thrusters`` is the layout it
+        allocates for (names, ``B(alpha)``, thrust limits; its dynamics are the FMU's).
 
     Returns
     -------
     SampledResult
         ``engine = "fmu"``; ``tau_env`` and ``current`` are NaN (inside the FMU);
         ``tau_applied`` is the FMU's ``tau_u, tau_v, tau_r`` when it has them, else
-        the command.  A failed ``doStep`` ends the run as ``solver_failed``.
+        the command.  A failed ``doStep`` (or allocation) ends the run as
+        ``solver_failed``.  With a layout, ``result.thrusters`` and the thruster
+        stats as ``simulate_sampled`` records them (NaN where the FMU lacks an output).
     """
     start = time.perf_counter()
     h = float(controller.period)
@@ -145,20 +227,23 @@ def simulate_fmu_plant(
     reference = reference if reference is not None else getattr(controller, "reference", None)
     if reference is None:
         raise ValueError("reference: pass the trajectory to track (reference=...)")
+    if (allocator is None) != (thrusters is None):
+        raise ValueError("allocator and thrusters: give both (a thruster layout) or neither")
     plant = _CoSimFMU(fmu)
     try:
+        layout = None if allocator is None else _Allocation(allocator, thrusters, plant)
         return _run(plant, controller, observer, reference, h, float(t_final),
-                    float(divergence_bound), names, parameters, start)
+                    float(divergence_bound), names, parameters, start, layout)
     finally:
         plant.close()
 
 
 def _run(plant: _CoSimFMU, controller: Any, observer: Any, reference: Any, h: float,
          t_final: float, divergence_bound: float, names: Any, parameters: Any,
-         start: float) -> SampledResult:
+         start: float, layout: _Allocation | None = None) -> SampledResult:
     from fmpy.fmi1 import FMICallException
 
-    nm = _names(names, plant.refs, plant.path)
+    nm = _names(names, plant.refs, plant.path, layout is not None)
     fmu = plant.fmu
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
@@ -170,7 +255,8 @@ def _run(plant: _CoSimFMU, controller: Any, observer: Any, reference: Any, h: fl
     meas_names = tuple(n for n in nm["measurement"] if n in plant.refs)
     has_meas = all(n in plant.refs for n in nm["measurement"][:3])
     applied_names = nm["applied"] if all(n in plant.refs for n in nm["applied"]) else ()
-    vr_in, vr_state = plant.vrs(nm["inputs"]), plant.vrs(nm["state"])
+    vr_in = [] if layout is not None else plant.vrs(nm["inputs"])
+    vr_state = plant.vrs(nm["state"])
     vr_meas, vr_applied = plant.vrs(meas_names), plant.vrs(applied_names)
 
     control = control_initial(controller, observer)
@@ -221,9 +307,20 @@ def _run(plant: _CoSimFMU, controller: Any, observer: Any, reference: Any, h: fl
             status, message = Status.DIVERGED, (f"diverged at t = {t:.6g} s: position error "
                                                 f"exceeded {divergence_bound:g} m")
             break
+        tcmd = None
+        if layout is not None:
+            try:
+                tcmd = layout.step(fmu, command, t)
+            except (RuntimeError, ValueError, ArithmeticError) as exc:  # e.g. the QP solver
+                status = Status.SOLVER_FAILED
+                message = f"allocation failed at t = {t:.6g} s: {exc}"
+                break
         if n == n_ticks - 1:
             break
-        fmu.setReal(vr_in, [float(c) for c in command])
+        if layout is not None:
+            layout.hold(fmu, tcmd, h)
+        else:
+            fmu.setReal(vr_in, [float(c) for c in command])
         try:
             fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
         except FMICallException as exc:
@@ -239,6 +336,8 @@ def _run(plant: _CoSimFMU, controller: Any, observer: Any, reference: Any, h: fl
                  **({} if report is None else dict(report.counters)))
     if observer is not None:
         stats["observer"] = describe(observer)
+    if layout is not None:
+        stats.update(layout.stats(fmu))
     signals = {k: np.array(v) for k, v in sig_rec.items() if len(v) == n_rec}
     nan3 = np.full((n_rec, 3), np.nan)
     return SampledResult(
@@ -249,18 +348,22 @@ def _run(plant: _CoSimFMU, controller: Any, observer: Any, reference: Any, h: fl
         tau_command=arr["cmd"], tau_applied=arr["applied"], tau_env=nan3.copy(),
         current=np.full((n_rec, 2), np.nan), saturated=np.zeros((n_rec, 3), bool),
         status=status, message=message, stats=stats, wall_time=time.perf_counter() - start,
-        signals=signals,
+        signals=signals, thrusters={} if layout is None else layout.arrays(n_rec),
     )
 
 
 def simulate_scenario_fmu_plant(scenario: Any, fmu: str | Path, **kwargs: Any) -> SampledResult:
     """:func:`simulate_fmu_plant` with a sampled scenario's controller, observer,
-    reference and ``t_final`` (the FMU replaces its plant, sea, actuators and sensors)."""
+    reference, ``t_final`` and, with a thruster layout, its allocator (the FMU replaces
+    its plant, sea, actuators or thrusters' dynamics, and sensors)."""
     setup = getattr(scenario, "sampled", None)
     if setup is None:
         raise ValueError("scenario: an FMU plant runs in the sampled loop; set "
                          "simulation.loop = \"sampled\"")
     kwargs.setdefault("t_final", setup.options.t_final)
     kwargs.setdefault("divergence_bound", setup.options.divergence_bound)
+    if getattr(setup, "thrusters", None) is not None:
+        kwargs.setdefault("allocator", setup.allocator)
+        kwargs.setdefault("thrusters", setup.thrusters)
     return simulate_fmu_plant(fmu, setup.controller, observer=setup.observer,
                               reference=scenario.reference, **kwargs)
