@@ -203,8 +203,6 @@ def test_bad_input_is_refused(fmus, tmp_path):
         export_fmu("paper-fig1", "plant", tmp_path / "p.fmu")
     with pytest.raises(ValueError, match="block"):
         export_fmu(SCENARIO, "observer", tmp_path / "p.fmu")
-    with pytest.raises(ValueError, match="thruster layout"):
-        export_fmu("realistic-supply-azimuth-dp", "plant", tmp_path / "p.fmu")
     sc = shiptrack.load_scenario(SCENARIO, {"simulation.t_final": 1.0})
     with pytest.raises(ValueError, match="no variable x"):
         simulate_scenario_fmu_plant(sc, fmus["controller"])  # a controller is no plant

@@ -111,6 +111,11 @@ def _build_parser() -> argparse.ArgumentParser:
                      "by shiptrack")
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     _engine_flag(run)
+    run.add_argument("--plant-fmu", type=Path, default=None, metavar="FMU",
+                     help="an FMI 2.0 co-simulation FMU as the plant (e.g. from 'shiptrack "
+                     "export-fmu SCENARIO --block plant'): the scenario's controller, observer "
+                     "and allocator step it at the controller period, on the readable "
+                     "sampled loop only (not --engine fast; docs/fmi.md)")
     command("compile", "compile the fast paths into numba's cache now",
             "About 12 s for the continuous loop and 20-30 s for the sampled-data loop, once "
             "per install; otherwise the first run that needs it compiles it in the "
@@ -440,6 +445,8 @@ def _run(args: argparse.Namespace) -> int:
 
     start = time.perf_counter()
     scenario = load_scenario(args.scenario, args.overrides)
+    if getattr(args, "plant_fmu", None) is not None:
+        _check_plant_fmu(args.plant_fmu, scenario)
     source, stem = _source(args.scenario)
     out = args.out if args.out is not None else Path("out") / stem
     _prepare_out(out, source, args.force)
@@ -477,7 +484,9 @@ def _run_with(args: argparse.Namespace, start: float, scenario, out: Path, worke
     if work.long:  # long legitimate work: say so before it starts
         log.info(f"{name}: {work.describe()}")
     with bar(f"simulating {name}", scenario.options.t_final, unit="s") as progress:
-        result = simulate(scenario, progress=progress)
+        result = (simulate(scenario, progress=progress)
+                  if getattr(args, "plant_fmu", None) is None
+                  else _fmu_plant_run(scenario, args.plant_fmu))
     from shiptrack.io.output import write_run
 
     summary = write_run(result, out, figures=not args.no_figures, worker=worker, source=source)
@@ -506,6 +515,36 @@ def _run_with(args: argparse.Namespace, start: float, scenario, out: Path, worke
     # foreground (sim/compiled/policy.py ensure_compiled), so the engine, and the bytes
     # written, depend on the scenario alone, not on the state of numba's cache.
     return EXIT_OK if result.success else EXIT_RUN_FAILED
+
+
+def _check_plant_fmu(path: Path, scenario) -> None:
+    """``run --plant-fmu``: a sampled scenario on the readable loop and an FMU that fits
+    it (else ScenarioError, exit 2, naming the option or the file and the cause)."""
+    from shiptrack.io.schema import ScenarioError
+    from shiptrack.sim.fmu_plant import check_plant_fmu
+
+    if scenario.sampled is None:
+        raise ScenarioError("--plant-fmu", "an FMU plant runs in the sampled-data loop; the "
+                            "scenario's simulation.loop is not \"sampled\"")
+    if scenario.options.engine == "fast":
+        raise ScenarioError("--engine", "fast (the compiled loop) cannot step a --plant-fmu "
+                            "FMU, which runs on the readable loop only; give --engine "
+                            "reference or auto, or leave --engine out")
+    try:
+        check_plant_fmu(path, scenario)
+    except ImportError as exc:  # fmpy missing: the environment, exit 3
+        raise OSError(2, str(exc), "fmpy") from None
+    except ValueError as exc:
+        raise ScenarioError("--plant-fmu", str(exc).removeprefix("fmu: ")) from None
+
+
+def _fmu_plant_run(scenario, path: Path):
+    """The scenario's controller side against the plant FMU at ``path`` (a run result)."""
+    from dataclasses import replace
+
+    from shiptrack.sim.fmu_plant import simulate_scenario_fmu_plant
+
+    return replace(simulate_scenario_fmu_plant(scenario, path), scenario=scenario)
 
 
 def _animate(args: argparse.Namespace) -> int:

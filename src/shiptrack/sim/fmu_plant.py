@@ -45,7 +45,8 @@ from shiptrack.sim.result import Status
 from shiptrack.sim.sampled_loop import SampledResult, control_initial, control_tick
 from shiptrack.world.reference import tracking_error
 
-__all__ = ["simulate_fmu_plant", "simulate_scenario_fmu_plant", "PLANT_NAMES"]
+__all__ = ["simulate_fmu_plant", "simulate_scenario_fmu_plant", "check_plant_fmu",
+           "read_description", "PLANT_NAMES"]
 
 #: The variables the loop reads and writes: role -> FMU variable names.
 PLANT_NAMES: dict[str, tuple[str, ...]] = {
@@ -57,23 +58,87 @@ PLANT_NAMES: dict[str, tuple[str, ...]] = {
 FMPY_MISSING = "an FMU plant needs fmpy: pip install 'shiptrack[fmi]'"
 
 
+def read_description(path: str | Path) -> Any:
+    """The model description of an FMI 2.0 co-simulation FMU, through fmpy.
+
+    Raises
+    ------
+    ValueError
+        Naming ``path`` and the cause: missing, not a file, not a zip archive, no or a
+        malformed ``modelDescription.xml``, not FMI 2.0 co-simulation.
+    ImportError
+        Without fmpy.
+    """
+    import zipfile
+
+    try:
+        from fmpy import read_model_description
+    except ImportError as exc:
+        raise ImportError(FMPY_MISSING) from exc
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"fmu: {path} does not exist")
+    if not path.is_file():
+        raise ValueError(f"fmu: {path} is not a file")
+    if not zipfile.is_zipfile(path):
+        raise ValueError(f"fmu: {path} is not an FMU (not a zip archive)")
+    try:
+        md = read_model_description(str(path))
+    except KeyError:
+        raise ValueError(f"fmu: {path} has no modelDescription.xml") from None
+    except (SyntaxError, ValueError, zipfile.BadZipFile) as exc:  # lxml's: SyntaxErrors
+        raise ValueError(f"fmu: {path}: its modelDescription.xml is not valid: "
+                         f"{exc}") from None
+    if md.fmiVersion != "2.0" or md.coSimulation is None:
+        raise ValueError(f"fmu: {path} is not an FMI 2.0 co-simulation FMU "
+                         f"(fmiVersion {md.fmiVersion}, co-simulation: "
+                         f"{md.coSimulation is not None})")
+    return md
+
+
+def check_plant_fmu(path: str | Path, scenario: Any) -> None:
+    """Check, without instantiating it, that ``path`` can be the plant of ``scenario``.
+
+    It must be an FMI 2.0 co-simulation FMU (:func:`read_description`) with the
+    state outputs ``x, y, psi, u, v, r`` and the inputs the scenario's controller side
+    sets: ``tau_cmd_u, tau_cmd_v, tau_cmd_r``, or with a thruster layout of r
+    thrusters ``thrust_cmd_1..r`` and ``angle_cmd_1..r``.
+
+    Raises
+    ------
+    ValueError
+        Naming ``path`` and the cause (the missing variables).
+    """
+    path = Path(path)
+    causality = {v.name: v.causality for v in read_description(path).modelVariables}
+    thrusters = getattr(getattr(scenario, "sampled", None), "thrusters", None)
+    if thrusters is None:
+        inputs = list(PLANT_NAMES["inputs"])
+    else:
+        ks = range(1, len(thrusters.names) + 1)
+        inputs = [f"thrust_cmd_{k}" for k in ks] + [f"angle_cmd_{k}" for k in ks]
+    what = ("" if thrusters is None else
+            f" (the scenario has a layout of {len(thrusters.names)} thrusters, whose "
+            "per-thruster commands the loop sets)")
+    for role, names in (("output", PLANT_NAMES["state"]), ("input", inputs)):
+        missing = [n for n in names if causality.get(n) != role]
+        if missing:
+            raise ValueError(f"fmu: {path} has no {role} {', '.join(missing)}: a plant FMU "
+                             f"needs the outputs {', '.join(PLANT_NAMES['state'])} and the "
+                             f"inputs {', '.join(inputs)}{what}")
+
+
 class _CoSimFMU:
     """An FMI 2.0 co-simulation FMU opened with fmpy, its value references by name."""
 
     def __init__(self, path: str | Path, instance: str = "plant") -> None:
         try:
-            from fmpy import extract, read_model_description
+            from fmpy import extract
             from fmpy.fmi2 import FMU2Slave
         except ImportError as exc:
             raise ImportError(FMPY_MISSING) from exc
         path = Path(path)
-        if not path.is_file():
-            raise ValueError(f"fmu: {path} is not a file")
-        md = read_model_description(str(path))
-        if md.fmiVersion != "2.0" or md.coSimulation is None:
-            raise ValueError(f"fmu: {path} is not an FMI 2.0 co-simulation FMU "
-                             f"(fmiVersion {md.fmiVersion}, co-simulation: "
-                             f"{md.coSimulation is not None})")
+        md = read_description(path)
         self.refs = {v.name: v.valueReference for v in md.modelVariables}
         self.path = path
         self._dir = extract(str(path))
@@ -355,12 +420,20 @@ def _run(plant: _CoSimFMU, controller: Any, observer: Any, reference: Any, h: fl
 def simulate_scenario_fmu_plant(scenario: Any, fmu: str | Path, **kwargs: Any) -> SampledResult:
     """:func:`simulate_fmu_plant` with a sampled scenario's controller, observer,
     reference, ``t_final`` and, with a thruster layout, its allocator (the FMU replaces
-    its plant, sea, actuators or thrusters' dynamics, and sensors)."""
+    its plant, sea, actuators or thrusters' dynamics, and sensors).  An FMU with a
+    ``t_horizon`` parameter (shiptrack's plant FMU) gets ``t_final`` there unless
+    ``parameters`` sets it: its seeded sea and sensors are then realised over the
+    run's length, as the native run's are."""
     setup = getattr(scenario, "sampled", None)
     if setup is None:
         raise ValueError("scenario: an FMU plant runs in the sampled loop; set "
                          "simulation.loop = \"sampled\"")
     kwargs.setdefault("t_final", setup.options.t_final)
+    # shiptrack's plant FMU realises its sea and sensors over t_horizon: the run's
+    # length, as the native loop realises over its t_final
+    if "t_horizon" in {v.name for v in read_description(fmu).modelVariables}:
+        kwargs["parameters"] = {"t_horizon": kwargs["t_final"], **(kwargs.get("parameters")
+                                                                   or {})}
     kwargs.setdefault("divergence_bound", setup.options.divergence_bound)
     if getattr(setup, "thrusters", None) is not None:
         kwargs.setdefault("allocator", setup.allocator)

@@ -35,6 +35,8 @@ def engine_label(result: Any) -> str:
     stats = result.stats
     method = stats.get("method", "?")
     if loop_of(result) == "sampled":
+        if stats.get("engine") == "fmu":
+            return f"readable sampled-data loop with the FMU plant {stats.get('plant', '?')}"
         if stats.get("engine") == "compiled":
             return f"compiled sampled-data loop ({method} between ticks)"
         return f"readable sampled-data loop (scipy {method} between ticks)"
