@@ -125,7 +125,10 @@ def _build_parser() -> argparse.ArgumentParser:
         "--block controller: the controller with its observer (inputs the measured position "
         "and heading and the reference, output the commanded tau, parameters the gains); "
         "--block plant: the vessel with its environment, actuators and sensors (input tau, "
-        "outputs eta, nu and the measurements).  The FMU runs its Python in the host: it "
+        "outputs eta, nu and the measurements).  With a thruster layout the controller FMU "
+        "also allocates and outputs per-thruster commands (thrust_cmd_k, angle_cmd_k), which "
+        "the plant FMU, holding the thrusters' dynamics, takes.  The FMU runs its Python in "
+        "the host: it "
         "needs a host that can start Python with shiptrack installed (fmpy, Python "
         "masters), not a pure C host (docs/fmi.md).  Needs the fmi extra.",
     )
