@@ -42,6 +42,7 @@ OVERRIDES = {"simulation.t_final": T_FINAL, "simulation.engine": "reference"}
 REF = ["x_d", "y_d", "psi_d", "x_d_dot", "y_d_dot", "psi_d_dot",
        "x_d_ddot", "y_d_ddot", "psi_d_ddot"]
 MEAS = ["x_meas", "y_meas", "psi_meas"]
+STATE = ["x", "y", "psi", "u", "v", "r"]
 
 
 def _k(family: str, r: int) -> list[str]:
@@ -108,6 +109,8 @@ def _master(fmus, scenario, n_ticks: int, r: int) -> dict[str, np.ndarray]:
             rec["thrust"].append(plant.get(_k("thrust", r)))
             rec["angle"].append(plant.get(_k("angle", r)))
             ctrl.set(MEAS, plant.get(MEAS))
+            if "x" in ctrl.vr:  # a full-state law without an observer: the true state
+                ctrl.set(STATE, plant.get(STATE))
             ctrl.set(REF, np.concatenate(scenario.reference.evaluate(t)))
             ctrl.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
             rec["cmd"].append(ctrl.get(commands))
@@ -148,6 +151,7 @@ def test_fmpy_validates_both_fmus_and_the_interface_is_per_thruster(fmus, scenar
     assert cout == ["tau_cmd_u", "tau_cmd_v", "tau_cmd_r"] + _k("thrust_cmd", r) + _k(
         "angle_cmd", r)
     assert "allocation" in ctrl.description
+    assert not set(STATE) & {v.name for v in ctrl.modelVariables}  # it has an observer
 
 
 def test_a_master_coupling_the_fmus_reproduces_the_native_run(fmus, scenario, native):
@@ -268,3 +272,19 @@ def test_azimuth_angle_commands_cross_the_interface(tmp_path):
     assert np.max(np.abs(got["angle"] - native.thrusters["angle"])) <= 1e-9
     moved = np.ptp(native.thrusters["angle"], axis=0)
     assert np.max(moved) > 1e-3  # an azimuth turned, so the angle path was exercised
+
+
+def test_a_full_state_law_without_observer_gets_the_true_state(tmp_path):
+    """otter-waypoints: LOS path following (full state, no observer) on two propellers;
+    its controller FMU takes the plant FMU's x ... r, as the loop gives it the truth."""
+    name, ov = "otter-waypoints", {"simulation.t_final": 5.0, "simulation.engine": "reference"}
+    sc = shiptrack.load_scenario(name, ov)
+    fmus = {b: export_fmu(name, b, tmp_path / f"{b}.fmu", ov) for b in ("plant", "controller")}
+    md = read_model_description(str(fmus["controller"]))
+    assert [v.name for v in md.modelVariables if v.name in STATE and v.causality == "input"
+            ] == STATE
+    native = shiptrack.simulate(sc)
+    assert native.success
+    got = _master(fmus, sc, native.t.size, len(sc.sampled.thrusters.names))
+    assert np.max(np.abs(got["eta"][:, :2] - native.eta[:, :2])) <= 1e-6
+    assert np.hypot(*(native.eta[-1, :2] - native.eta[0, :2])) > 1.0  # it got under way

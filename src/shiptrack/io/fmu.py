@@ -156,6 +156,7 @@ def export_fmu(source: str | Path, block: str, out: str | Path,
         from pythonfmu import FmuBuilder
     except ImportError as exc:
         raise ImportError(FMI_MISSING) from exc
+    from shiptrack.blocks import inputs_of
     from shiptrack.io.fmu_slaves import CONFIG_FILE, HOST_NOTE, SCENARIO_FILE
     from shiptrack.provenance import version
 
@@ -181,6 +182,7 @@ def export_fmu(source: str | Path, block: str, out: str | Path,
         "overrides": extra, "block": block, "model_name": model_name,
         "period": float(setup.controller.period), "t_final": float(setup.options.t_final),
         "gyro": setup.sensors.gyro is not None,
+        "state_inputs": setup.observer is None and inputs_of(setup.controller) == "state",
         "thrusters": None if thrusters is None else list(thrusters.names),
         "thruster_angles": (None if thrusters is None
                             else [float(a) for a in thrusters.initial_state().angle]),

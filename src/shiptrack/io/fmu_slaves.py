@@ -383,8 +383,10 @@ class ControllerSlave(_Slave):
     """The controller with its observer (and allocator) as a co-simulation slave.
 
     Inputs the measurement ``x_meas, y_meas, psi_meas`` (and ``r_meas`` with a gyro;
-    NaN: no new sample) and the reference ``x_d, y_d, psi_d`` with its first and
-    second derivatives (:data:`REFERENCE_INPUTS`); output the command ``tau_cmd_u,
+    NaN: no new sample), the reference ``x_d, y_d, psi_d`` with its first and
+    second derivatives (:data:`REFERENCE_INPUTS`) and, for a full-state law without
+    an observer (LOS path following), the true state ``x, y, psi, u, v, r`` (the
+    plant FMU's outputs, as the sampled loop gives it); output the command ``tau_cmd_u,
     tau_cmd_v, tau_cmd_r`` (with a thruster layout: the demand) and, with a thruster
     layout, the scenario's allocator's commands to the r thrusters ``thrust_cmd_1..r``
     (N) and ``angle_cmd_1..r`` (rad), which the plant FMU takes; parameters the
@@ -402,6 +404,13 @@ class ControllerSlave(_Slave):
             self._real(name, Fmi2Causality.input, *_sig(name))
         for name, unit, what in REFERENCE_INPUTS:
             self._real(name, Fmi2Causality.input, what, unit)
+        # a full-state law without an observer (LOS path following) gets the true state,
+        # as in the sampled loop: the plant FMU's x ... r outputs
+        self._truth = _ETA_NU if self._config.get("state_inputs") else ()
+        for name in self._truth:
+            what, unit = _sig(name)
+            self._real(name, Fmi2Causality.input, f"{what}: the true state, which a "
+                       "full-state law without an observer takes", unit)
         for name in _TAU_CMD:
             self._real(name, Fmi2Causality.output, *_sig(name))
         names = self._config.get("thrusters")
@@ -475,8 +484,9 @@ class ControllerSlave(_Slave):
         meas = Measurement(pos if np.all(np.isfinite(pos)) else None,
                            hdg if math.isfinite(hdg) else None,
                            rate if math.isfinite(rate) else None)
+        truth = np.array([v[name] for name in self._truth]) if self._truth else None
         command, _, self._state, report, oreport = control_tick(
-            self._controller, self._observer, self._state, meas, t)
+            self._controller, self._observer, self._state, meas, t, truth=truth)
         if command.shape != (3,):
             self.log(f"controller returned a command of shape {command.shape} at t = {t:.6g} s")
             return False
