@@ -128,9 +128,8 @@ def _build_parser() -> argparse.ArgumentParser:
         "outputs eta, nu and the measurements).  With a thruster layout the controller FMU "
         "also allocates and outputs per-thruster commands (thrust_cmd_k, angle_cmd_k), which "
         "the plant FMU, holding the thrusters' dynamics, takes.  The FMU runs its Python in "
-        "the host: it "
-        "needs a host that can start Python with shiptrack installed (fmpy, Python "
-        "masters), not a pure C host (docs/fmi.md).  Needs the fmi extra.",
+        "the host: it needs a host that can start Python with shiptrack installed (fmpy, "
+        "Python masters), not a pure C host (docs/fmi.md).  Needs the fmi extra.",
     )
     fmu.add_argument("scenario", help="built-in name (see 'shiptrack scenarios') or a .toml path")
     fmu.add_argument("--block", choices=("controller", "plant"), required=True,
