@@ -17,6 +17,7 @@ import os
 import shlex
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 __all__ = ["main"]
@@ -25,6 +26,9 @@ EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 EXIT_ENVIRONMENT, EXIT_INTERNAL, EXIT_INTERRUPTED = 3, 4, 130
 
 log = logging.getLogger("shiptrack.cli")
+
+_Command = Callable[..., argparse.ArgumentParser]
+"""``command(name, summary, details="")`` of :func:`_build_parser`: adds one subcommand's parser."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -71,6 +75,14 @@ def _apply_engine(args: argparse.Namespace) -> None:
 
 
 def _build_parser() -> argparse.ArgumentParser:
+    """The ``shiptrack`` parser: the top-level options, then one ``_add_*_parser`` helper
+    per subcommand (:func:`_interop_commands` for the three interop ones), in the order
+    ``shiptrack --help`` lists them.
+
+    Each helper receives ``command(name, summary, details="")``, which adds a subcommand
+    with the shared ``-q``/``-v`` options and a description built from its summary, and
+    adds that subcommand's arguments.
+    """
     common = _common()
     parser = _Parser(
         prog="shiptrack", parents=[common],
@@ -91,6 +103,27 @@ def _build_parser() -> argparse.ArgumentParser:
                               description=summary[0].upper() + summary[1:] + "."
                               + (f"  {details}" if details else ""))
 
+    _add_run_parser(command)
+    _add_compile_parser(command)
+    _add_export_fmu_parser(command)
+    _add_scenarios_parser(command)
+    _add_show_parser(command)
+    _add_bench_parser(command)
+    _add_robustness_parser(command)
+    _add_sweep_parser(command)
+    _add_sweep_report_parser(command)
+    _add_compare_parser(command)
+    _add_design_parser(command)
+    _add_tune_parser(command)
+    _add_check_block_parser(command)
+    _interop_commands(command)
+    _add_animate_parser(command)
+    _add_controllers_parser(command)
+    return parser
+
+
+def _add_run_parser(command: _Command) -> None:
+    """``shiptrack run``: simulate one scenario into an output folder."""
     run = command(
         "run", "simulate a scenario and write CSV, NetCDF, JSON and figures",
         "Writes timeseries.csv, timeseries.nc (units and provenance), summary.json and "
@@ -111,10 +144,18 @@ def _build_parser() -> argparse.ArgumentParser:
                      "by shiptrack")
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     _engine_flag(run)
+
+
+def _add_compile_parser(command: _Command) -> None:
+    """``shiptrack compile``: fill numba's cache (no arguments)."""
     command("compile", "compile the fast paths into numba's cache now",
             "About 12 s for the continuous loop and 20-30 s for the sampled-data loop, once "
             "per install; otherwise the first run that needs it compiles it in the "
             "foreground. Also repairs a corrupt cache.")
+
+
+def _add_export_fmu_parser(command: _Command) -> None:
+    """``shiptrack export-fmu``: a scenario's plant or controller as an FMU."""
     fmu = command(
         "export-fmu", "write a scenario's plant or controller as an FMI 2.0 co-simulation FMU",
         "--block controller: the controller with its observer (inputs the measured position "
@@ -130,10 +171,22 @@ def _build_parser() -> argparse.ArgumentParser:
     fmu.add_argument("--out", type=Path, required=True, help="the .fmu file to write")
     fmu.add_argument("--set", dest="overrides", action="append", default=[],
                      metavar="KEY=VALUE", help="override a scenario key (as for run)")
+
+
+def _add_scenarios_parser(command: _Command) -> None:
+    """``shiptrack scenarios``: list the built-ins (no arguments)."""
     command("scenarios", "list the built-in scenarios with their descriptions")
+
+
+def _add_show_parser(command: _Command) -> None:
+    """``shiptrack show``: print a built-in scenario's TOML."""
     show = command("show", "print a built-in scenario's TOML",
                    "Save it to a file, edit it, and run it with 'shiptrack run FILE'.")
     show.add_argument("name", help="a built-in scenario name (see 'shiptrack scenarios')")
+
+
+def _add_bench_parser(command: _Command) -> None:
+    """``shiptrack bench``: the benchmark and its targets."""
     bench = command("bench", "benchmark the compiled path against scipy and C/CVODE",
                     "Prints the figures and whether each target is met; --out writes them as "
                     "JSON; --check exits 1 when a target is missed.  The C/CVODE reference "
@@ -155,6 +208,10 @@ def _build_parser() -> argparse.ArgumentParser:
                        "step = p50 and p99 latency of one real-time step "
                        "(shiptrack.sim.realtime), compiled "
                        "and readable, for atan + filter, EKF + PD and EKF + NMPC")
+
+
+def _add_robustness_parser(command: _Command) -> None:
+    """``shiptrack robustness``: the k2 trade-off sweeps and tables."""
     rob = command("robustness",
                   "measure the k2 trade-off: noise, disturbance, saturation, model error",
                   "Runs the sweep specs shipped in shiptrack/sweeps/robustness-*.toml "
@@ -167,6 +224,10 @@ def _build_parser() -> argparse.ArgumentParser:
                      help="sweep worker processes (default: all cores)")
     rob.add_argument("--work", default=None, help="folder of the sweeps, one per table "
                      "(default: out/robustness, out/robustness-quick with --quick)")
+
+
+def _add_sweep_parser(command: _Command) -> None:
+    """``shiptrack sweep``: run (or resume) a sweep spec."""
     swp = command("sweep", "run a sweep spec: a grid or random samples of keys, times seeds",
                   "The spec (TOML, docs/sweeps.md) names a base scenario, a [grid] and/or "
                   "[random] keys and a number of seeds per point.  Each finished chunk of runs "
@@ -183,6 +244,10 @@ def _build_parser() -> argparse.ArgumentParser:
                      "'.[dask]')")
     swp.add_argument("--resume", action="store_true",
                      help="continue the sweep in --out (same spec): run only the missing runs")
+
+
+def _add_sweep_report_parser(command: _Command) -> None:
+    """``shiptrack sweep-report``: statistics and figures of a finished sweep."""
     srep = command("sweep-report", "summarise a finished sweep: statistics, heat maps, bands",
                    "Writes DIR/report/: summary.csv and summary.md (mean, std, quantiles, "
                    "bootstrap 95 % intervals and failure rate per point) and figures (heat "
@@ -192,6 +257,10 @@ def _build_parser() -> argparse.ArgumentParser:
     srep.add_argument("--metric", action="append", default=None,
                       help="metric to draw (base name such as rms_e, or a column); repeatable; "
                       "default rms_e")
+
+
+def _add_compare_parser(command: _Command) -> None:
+    """``shiptrack compare``: several controllers on one scenario, same seeds."""
     cmp_ = command("compare", "run several controllers on one scenario with the same seeds",
                    "Each controller name (shiptrack controllers) is a documented set of "
                    "scenario overrides, so each row equals a separate 'shiptrack run' with "
@@ -230,6 +299,10 @@ def _build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--out", type=Path, required=True, help="output directory")
     _engine_flag(cmp_)
     cmp_.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+
+
+def _add_design_parser(command: _Command) -> None:
+    """``shiptrack design``: choose k2 (and the controller rate) by the design cost."""
     des = command("design", "choose k2 (and a sampled scenario's controller rate) by a stated cost",
                   "Writes design.json (certified_k2_max, empirical_k2_max, recommended_k2 with "
                   "margins, tuning and held-out performance, paired differences against the "
@@ -251,6 +324,10 @@ def _build_parser() -> argparse.ArgumentParser:
                      help="controller rates of a sampled scenario: 3 (half, same, double; "
                      "default) or 1")
     des.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+
+
+def _add_tune_parser(command: _Command) -> None:
+    """``shiptrack tune``: tune one controller's free parameters."""
     tun = command("tune", "tune one controller's free parameters on a scenario by the design cost",
                   "Tunes a controller name of 'shiptrack controllers' (the atan law: k2 by "
                   "'shiptrack design'; PD, PID, backstepping: the bandwidth per axis and the "
@@ -281,6 +358,10 @@ def _build_parser() -> argparse.ArgumentParser:
     tun.add_argument("--t-final", type=float, default=None, metavar="S",
                      help="a shorter horizon for the tuning runs (s; NMPC)")
     tun.add_argument("--no-figures", action="store_true", help="skip the PNG figure")
+
+
+def _add_check_block_parser(command: _Command) -> None:
+    """``shiptrack check-block``: check a controller or observer against its contract."""
     chk = command("check-block", "check a controller or observer against its contract",
                   "Builds the block NAME (built-in or an installed plugin, shiptrack "
                   "controllers) as a scenario does, with its parameters' defaults, and checks "
@@ -293,7 +374,10 @@ def _build_parser() -> argparse.ArgumentParser:
                      "(default realistic-monohull)")
     chk.add_argument("--trials", type=int, default=20, help="random inputs (default 20)")
     chk.add_argument("--seed", type=int, default=0, help="seed of the random inputs")
-    _interop_commands(command)
+
+
+def _add_animate_parser(command: _Command) -> None:
+    """``shiptrack animate``: a run folder as a GIF or MP4."""
     ani = command("animate", "animate a run folder as a GIF or MP4",
                   "A top-down view (north up, east right) of the hull drawn to the vessel's "
                   "length and beam at its heading, the reference as a ghost hull, the track so "
@@ -315,10 +399,13 @@ def _build_parser() -> argparse.ArgumentParser:
                      help="the hull's length, m (default: the vessel's [dimensions])")
     ani.add_argument("--beam", type=float, default=None, metavar="M",
                      help="the hull's beam, m (default: the vessel's [dimensions])")
+
+
+def _add_controllers_parser(command: _Command) -> None:
+    """``shiptrack controllers``: list the controller names (no arguments)."""
     command("controllers", "list the controller names of 'shiptrack compare'",
             "Each name is a set of scenario overrides; the list gives them, the loops the "
             "name applies to and what it is.")
-    return parser
 
 
 def _interop_commands(command) -> None:
