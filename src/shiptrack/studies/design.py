@@ -463,11 +463,16 @@ def design(source: str, overrides: Mapping[str, Any] | None = None,
     -------
     dict
         The content of ``design.json`` (:func:`write_report`).
+
+    Notes
+    -----
+    The steps, one helper each: the certified and the empirical threshold
+    (:func:`_certified`, :func:`_empirical`), the search range (:func:`_search_range`),
+    the coarse grid (:func:`_grid_points`), the rate and a bounded refinement of k2
+    (:func:`_refine`), the held-out comparison (:func:`_held_out`, :func:`_paired`), the
+    analytic bound (:func:`_ultimate_bound`), the Pareto front (:func:`_pareto`) and the
+    report (:func:`_design_result`).
     """
-    from scipy.optimize import minimize_scalar
-
-    from shiptrack.control.gains import k2_deadbeat, ultimate_error_bound
-
     opt = options or DesignOptions()
     opt.check()
     hook = progress or (lambda d, t: None)
@@ -481,36 +486,110 @@ def design(source: str, overrides: Mapping[str, Any] | None = None,
     empirical = _empirical(s, certified["k2_max"])
     hook(2, stages)
 
-    # Search range: the certified range, down to where k2 stops mattering.
-    rates = None
-    if s.sampled:
-        r0 = s.rate_default
-        rates = [r0 / 2, r0, 2 * r0] if opt.rates == 3 else [r0]
-        k2_lo = k2_deadbeat(s.scenario.vessel, 1.0 / max(rates))
-    else:
-        k2_lo = certified["k2_max"] * 1e7
-    x_hi = math.log10(abs(certified["k2_max"]))
-    x_lo = math.log10(abs(k2_lo))
-    grid_x = np.linspace(x_hi, x_lo, opt.grid)
-    grid_k2 = [-(10.0 ** x) for x in grid_x]
-    # Two uncertified gains above the certified threshold, for the trade-off only.
-    extra_k2 = [certified["k2_max"] * f for f in UNCERTIFIED_FACTORS]
+    search = _search_range(s, certified["k2_max"], opt)
     variants = _variants(s)
 
     # Seeds: two batch seeds, checked disjoint.
     keys = seed_sets(s, variants, opt.tuning_seeds, opt.held_out_seeds)[0]
 
     # 1. The coarse grid, through shiptrack.sweep.run.
-    grid_rows = {}
-    for name, v in variants.items():
-        spec = _spec(s, v, extra_k2 + grid_k2, rates, opt.tuning_seeds, TUNING_SEED)
-        grid_rows[name] = (_rows_sweep(spec, Path(out) / "sweeps" / f"grid-{name}")
-                           if out is not None else _rows_in_process(spec))
-    points = _costs(s, grid_rows, rates is not None)
+    points = _grid_points(s, variants, search, opt, out)
     hook(3, stages)
 
     # 2. The rate, then a bounded refinement of log10|k2| at that rate.
-    cert_k2 = certified["k2_max"]
+    chosen, evaluated, refine = _refine(s, variants, points, certified["k2_max"],
+                                        search.rates, opt)
+    hook(4, stages)
+
+    # 3. Held-out seeds: tuned, paper, default, paired.
+    gains = {"recommended": (chosen["k2"], chosen["rate"]),
+             "paper": (s.paper_k2, s.rate_default),
+             "default": (s.k2_default, s.rate_default)}
+    held = _held_out(s, variants, gains, search.rates, opt)
+    hook(5, stages)
+    paired = _paired(held, gains)
+
+    # 4. Predicted performance: the tuning set, and the analytic bound (continuous loop).
+    ultimate = _ultimate_bound(s, chosen["k2"], certified["k2_max"])
+
+    # 5. Pareto front over every tuning evaluation.
+    all_points, second, front = _pareto(s, points, evaluated)
+    hook(6, stages)
+
+    result = _design_result(s, opt, certified=certified, empirical=empirical, search=search,
+                            refine=refine, keys=keys, chosen=chosen, gains=gains, held=held,
+                            paired=paired, ultimate=ultimate,
+                            pareto=(all_points, second, front))
+    result["wall_s"] = time.perf_counter() - start
+    hook(7, stages)
+    return result
+
+
+@dataclass(frozen=True)
+class _SearchRange:
+    """The gains and rates a design searches (:func:`_search_range`)."""
+
+    rates: list[float] | None
+    k2_lo: float
+    grid_k2: list[float]
+    extra_k2: list[float]
+
+
+def _search_range(s: _Setup, cert_k2: float, opt: DesignOptions) -> _SearchRange:
+    """The search range: the certified range, down to where k2 stops mattering.
+
+    A sampled scenario's lower end is the deadbeat gain at the fastest rate tried
+    (:func:`shiptrack.control.gains.k2_deadbeat`), a continuous one's 1e7 times the
+    certified threshold.  The coarse grid is ``opt.grid`` gains evenly spaced in
+    ``log10 |k2|``; two uncertified gains above the certified threshold
+    (:data:`UNCERTIFIED_FACTORS`) are run for the trade-off only.
+    """
+    from shiptrack.control.gains import k2_deadbeat
+
+    rates = None
+    if s.sampled:
+        r0 = s.rate_default
+        rates = [r0 / 2, r0, 2 * r0] if opt.rates == 3 else [r0]
+        k2_lo = k2_deadbeat(s.scenario.vessel, 1.0 / max(rates))
+    else:
+        k2_lo = cert_k2 * 1e7
+    x_hi = math.log10(abs(cert_k2))
+    x_lo = math.log10(abs(k2_lo))
+    grid_x = np.linspace(x_hi, x_lo, opt.grid)
+    grid_k2 = [-(10.0 ** x) for x in grid_x]
+    # Two uncertified gains above the certified threshold, for the trade-off only.
+    extra_k2 = [cert_k2 * f for f in UNCERTIFIED_FACTORS]
+    return _SearchRange(rates=rates, k2_lo=k2_lo, grid_k2=grid_k2, extra_k2=extra_k2)
+
+
+def _grid_points(s: _Setup, variants: Mapping[str, dict[str, Any]], search: _SearchRange,
+                 opt: DesignOptions, out: str | Path | None) -> dict[tuple, dict]:
+    """The coarse grid's costs on the tuning seeds, one point per gain (and rate).
+
+    Run through :func:`shiptrack.sweep.run` into ``out/sweeps/grid-<variant>`` when
+    ``out`` is given, else in process.
+    """
+    grid_rows = {}
+    for name, v in variants.items():
+        spec = _spec(s, v, search.extra_k2 + search.grid_k2, search.rates, opt.tuning_seeds,
+                     TUNING_SEED)
+        grid_rows[name] = (_rows_sweep(spec, Path(out) / "sweeps" / f"grid-{name}")
+                           if out is not None else _rows_in_process(spec))
+    return _costs(s, grid_rows, search.rates is not None)
+
+
+def _refine(s: _Setup, variants: Mapping[str, dict[str, Any]], points: dict[tuple, dict],
+            cert_k2: float, rates: list[float] | None,
+            opt: DesignOptions) -> tuple[dict, dict[float, dict], dict | None]:
+    """The rate of the cheapest certified grid point, then a bounded refinement of
+    ``log10 |k2|`` at that rate between its grid neighbours.
+
+    Returns ``(chosen, evaluated, refine)``: the cheapest of the grid's best point and the
+    refinement's evaluations, those evaluations by gain, and the refinement's record
+    (None when it did not run).
+    """
+    from scipy.optimize import minimize_scalar
+
     best = min((p for p in points.values() if p["k2"] <= cert_k2),
                key=lambda p: p["cost"]["mean"])
     rate = best["rate"]
@@ -523,8 +602,8 @@ def design(source: str, overrides: Mapping[str, Any] | None = None,
 
     def f(x: float) -> float:
         k2 = -(10.0 ** x)
-        if k2 > certified["k2_max"]:
-            k2 = certified["k2_max"]
+        if k2 > cert_k2:
+            k2 = cert_k2
         if k2 not in evaluated:
             rows = {name: _rows_in_process(_spec(s, v, [k2], [rate] if rates else None,
                                                  opt.tuning_seeds, TUNING_SEED))
@@ -540,12 +619,14 @@ def design(source: str, overrides: Mapping[str, Any] | None = None,
                   "x": float(res.x), "message": str(res.message)}
     candidates = [best] + list(evaluated.values())
     chosen = min(candidates, key=lambda p: p["cost"]["mean"])
-    hook(4, stages)
+    return chosen, evaluated, refine
 
-    # 3. Held-out seeds: tuned, paper, default, paired.
-    gains = {"recommended": (chosen["k2"], chosen["rate"]),
-             "paper": (s.paper_k2, s.rate_default),
-             "default": (s.k2_default, s.rate_default)}
+
+def _held_out(s: _Setup, variants: Mapping[str, dict[str, Any]],
+              gains: Mapping[str, tuple[float, float | None]], rates: list[float] | None,
+              opt: DesignOptions) -> dict[str, dict]:
+    """Each named ``(k2, rate)`` of ``gains`` on the held-out seeds (a repeated gain is
+    run once and shared)."""
     held: dict[str, dict] = {}
     done_keys: dict[tuple, str] = {}
     for name, (k2, r) in gains.items():
@@ -558,7 +639,13 @@ def design(source: str, overrides: Mapping[str, Any] | None = None,
                 for vn, v in variants.items()}
         held[name] = next(iter(_costs(s, rows, rates is not None).values()))
         done_keys[key] = name
-    hook(5, stages)
+    return held
+
+
+def _paired(held: Mapping[str, dict],
+            gains: Mapping[str, tuple[float, float | None]]) -> dict[str, dict]:
+    """The recommended gain's paired differences (same held-out seed) against the paper's
+    and the scenario's gain: mean and 95 % interval (:func:`_ci`) of each cost term."""
     paired = {}
     for other in ("paper", "default"):
         a = {p["seed_index"]: p for p in held["recommended"]["per_seed"]}
@@ -569,26 +656,52 @@ def design(source: str, overrides: Mapping[str, Any] | None = None,
             "same_gain": gains[other] == gains["recommended"],
             **{t: _ci([a[i][t] - b[i][t] for i in both]) for t in ("cost", "E_d", "E_n", "F",
                                                                    "S", "X")}}
+    return paired
 
-    # 4. Predicted performance: the tuning set, and the analytic bound (continuous loop).
-    ultimate = None
-    if not s.sampled and hasattr(s.scenario.disturbance, "magnitude"):
-        tau = float(np.linalg.norm(s.scenario.disturbance.magnitude))
-        ub = ultimate_error_bound(s.scenario.vessel, chosen["k2"], certified["k2_max"], tau)
-        ultimate = {"tau_w_max": tau, "error_bound": ub.error if math.isfinite(ub.error)
-                    else None, "eps": ub.eps if math.isfinite(ub.eps) else None}
 
-    # 5. Pareto front over every tuning evaluation.
+def _ultimate_bound(s: _Setup, k2: float, cert_k2: float) -> dict[str, Any] | None:
+    """The analytic ultimate error bound at ``k2`` under the scenario's constant
+    disturbance (:func:`shiptrack.control.gains.ultimate_error_bound`); None for a
+    sampled scenario or a disturbance without a magnitude."""
+    from shiptrack.control.gains import ultimate_error_bound
+
+    if s.sampled or not hasattr(s.scenario.disturbance, "magnitude"):
+        return None
+    tau = float(np.linalg.norm(s.scenario.disturbance.magnitude))
+    ub = ultimate_error_bound(s.scenario.vessel, k2, cert_k2, tau)
+    return {"tau_w_max": tau, "error_bound": ub.error if math.isfinite(ub.error)
+            else None, "eps": ub.eps if math.isfinite(ub.eps) else None}
+
+
+def _pareto(s: _Setup, points: dict[tuple, dict],
+            evaluated: dict[float, dict]) -> tuple[list[dict], str, list[int]]:
+    """``(all_points, second, front)``: every tuning evaluation (grid, then refinement),
+    the second objective (``E_n`` with noise, else ``F``) and the indices of the
+    non-dominated points in ``(E_d, second)`` (:func:`pareto_front`)."""
     all_points = list(points.values()) + [p for p in evaluated.values()
                                           if (p["k2"], p["rate"]) not in points]
     second = "E_n" if s.noise else "F"
     coords = [(p["E_d"]["mean"], p[second]["mean"]) for p in all_points]
-    front = pareto_front(coords)
-    hook(6, stages)
+    return all_points, second, pareto_front(coords)
+
+
+def _point_summary(p: dict, cert_k2: float) -> dict:
+    """One evaluated point as reported: gain, rate, certified or not, and the cost terms."""
+    return {"k2": p["k2"], "rate_hz": p["rate"], "certified": p["k2"] <= cert_k2,
+            **{t: p[t] for t in ("cost", "E_d", "E_n", "F", "S", "X")}}
+
+
+def _design_result(s: _Setup, opt: DesignOptions, *, certified: dict, empirical: dict,
+                   search: _SearchRange, refine: dict | None, keys: list[str], chosen: dict,
+                   gains: Mapping[str, tuple[float, float | None]], held: Mapping[str, dict],
+                   paired: dict, ultimate: dict | None,
+                   pareto: tuple[list[dict], str, list[int]]) -> dict[str, Any]:
+    """The content of ``design.json`` (``wall_s`` left None for the caller to set)."""
+    cert_k2 = certified["k2_max"]
+    all_points, second, front = pareto
 
     def summary(p: dict) -> dict:
-        return {"k2": p["k2"], "rate_hz": p["rate"], "certified": p["k2"] <= cert_k2,
-                **{t: p[t] for t in ("cost", "E_d", "E_n", "F", "S", "X")}}
+        return _point_summary(p, cert_k2)
 
     rec = {"k2": chosen["k2"], "rate_hz": chosen["rate"],
            "at_certified_bound": bool(math.isclose(chosen["k2"], cert_k2, rel_tol=1e-9)),
@@ -596,7 +709,7 @@ def design(source: str, overrides: Mapping[str, Any] | None = None,
            "margin_to_empirical": chosen["k2"] / empirical["k2_max"],
            "predicted": summary(chosen), "held_out": summary(held["recommended"]),
            "paired_vs": paired, "predicted_ultimate_bound": ultimate}
-    result = {
+    return {
         "format": "shiptrack-design/1",
         "scenario": s.source, "overrides": s.overrides,
         "vessel": s.scenario.vessel.name,
@@ -616,11 +729,11 @@ def design(source: str, overrides: Mapping[str, Any] | None = None,
                  "force_budget_source": s.budget_source,
                  "noise_variant": NOISE_ONLY if s.noise else None,
                  "t_final_s": s.t_final, "transient_s": float(s.scenario.report.transient)},
-        "search": {"k2_range": [certified["k2_max"], k2_lo],
+        "search": {"k2_range": [certified["k2_max"], search.k2_lo],
                    "k2_low_source": ("gains.k2_deadbeat at the fastest rate" if s.sampled
                                      else "1e7 x the certified threshold"),
-                   "grid_k2": grid_k2, "uncertified_k2": extra_k2, "rates_hz": rates,
-                   "refinement": refine},
+                   "grid_k2": search.grid_k2, "uncertified_k2": search.extra_k2,
+                   "rates_hz": search.rates, "refinement": refine},
         "seeds": {"keys": keys, "tuning_batch_seed": TUNING_SEED,
                   "held_out_batch_seed": HELD_OUT_SEED, "tuning": opt.tuning_seeds,
                   "held_out": opt.held_out_seeds, "disjoint": True},
@@ -628,9 +741,6 @@ def design(source: str, overrides: Mapping[str, Any] | None = None,
         "pareto": {"x": "E_d", "y": second, "front": [summary(all_points[i]) for i in front]},
         "wall_s": None,
     }
-    result["wall_s"] = time.perf_counter() - start
-    hook(7, stages)
-    return result
 
 
 def seed_sets(s: _Setup, variants: Mapping[str, dict[str, Any]], tuning: int,
