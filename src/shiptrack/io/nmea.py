@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -201,14 +202,45 @@ def read_nmea(path: str | Path, *, origin: tuple[float, float] | None = None):
     ``not_nmea``) for each line skipped.  The origin is ``origin``, else the log's
     ``$PSTK,ORIGIN`` sentence, else its first fix.
 
+    The steps: the file's lines (:func:`_read_lines`), each line checked and split
+    (:func:`_parse_line`), the log's date (:func:`_base_day`), the sentences decoded
+    in time order (:func:`_decode_sentences`) and the measurements put in the local
+    frame (:func:`_measurement_log`).
+
     Raises
     ------
     ScenarioError
         Naming the file: unreadable, not text, or with no usable sentence.
     """
-    from shiptrack.io.replay import MeasurementLog
-
     path = Path(path)
+    counts: dict[str, int] = {}
+
+    def count(key: str) -> None:
+        counts[key] = counts.get(key, 0) + 1
+
+    parsed = []  # (tag time, type, fields)
+    for raw in _read_lines(path):
+        line = raw.strip()
+        if not line:
+            continue
+        entry = _parse_line(line, count)
+        if entry is not None:
+            parsed.append(entry)
+    rec_origin = next((f for _, k, f in parsed if k == "ORIGIN"), None)
+    fixes, heads, rates = _decode_sentences(parsed, _base_day(parsed), count)
+    if not fixes and not heads and not rates:
+        raise ScenarioError(str(path), "holds no usable GGA, RMC, HDT or ROT sentence ("
+                            + (", ".join(f"{k} {v}" for k, v in sorted(counts.items()))
+                               or "empty") + ")")
+    if origin is None:
+        origin = rec_origin if rec_origin is not None else (
+            (fixes[0][1], fixes[0][2]) if fixes else DEFAULT_ORIGIN)
+    return _measurement_log(path, fixes, heads, rates, origin, counts)
+
+
+def _read_lines(path: Path) -> list[str]:
+    """The lines of an NMEA file (read as Latin-1), refused naming the file when it is
+    missing, a folder, larger than :data:`_MAX_BYTES` or not text."""
     try:
         if path.stat().st_size > _MAX_BYTES:
             raise ScenarioError(str(path), f"larger than {_MAX_BYTES // 2**20} MiB")
@@ -219,50 +251,53 @@ def read_nmea(path: str | Path, *, origin: tuple[float, float] | None = None):
         raise ScenarioError(str(path), "is a folder, not an NMEA log") from None
     if not _is_text(data):
         raise ScenarioError(str(path), "is not a text file (NMEA 0183 is ASCII lines)")
-    lines = data.decode("latin-1").splitlines()
-    counts: dict[str, int] = {}
+    return data.decode("latin-1").splitlines()
 
-    def count(key: str) -> None:
-        counts[key] = counts.get(key, 0) + 1
 
-    parsed = []  # (tag time, type, fields)
-    for raw in lines:
-        line = raw.strip()
-        if not line:
-            continue
-        tag, text, problem = _split_tag(line)
-        if problem is not None:
-            count(f"skipped:{problem}")
-            continue
-        if not text.startswith(("$", "!")):
-            count("skipped:not_nmea")
-            continue
-        body, star, given = text[1:].rpartition("*")
-        if not star:
-            count("skipped:no_checksum")
-            continue
-        if checksum(body) != given.strip().upper():
-            count("skipped:bad_checksum")
-            continue
-        fields = body.split(",")
-        address = fields[0]
-        kind = "PSTK" if address == "PSTK" else address[2:] if len(address) == 5 else address
-        if kind == "PSTK":
-            if len(fields) == 4 and fields[1] == "ORIGIN":
-                try:
-                    recorded = (float(fields[2]), float(fields[3]))
-                    parsed.append((None, "ORIGIN", recorded))
-                    count("read:PSTK")
-                except ValueError:
-                    count("skipped:malformed:PSTK")
-            else:
-                count("skipped:unknown:PSTK")
-            continue
-        if kind not in KNOWN:
-            count(f"skipped:unknown:{kind or '?'}")
-            continue
-        parsed.append((_tag_time(tag), kind, fields))
-    base_day = 0.0
+def _parse_line(line: str, count: Callable[[str], None]) -> tuple | None:
+    """One stripped, non-empty line as ``(tag time, type, fields)``, or None (counted).
+
+    Checks the TAG block and the sentence's checksum (NMEA 0183 v4.11 sec. 5.2.1) and
+    keeps the types of :data:`KNOWN`; ``$PSTK,ORIGIN,LAT,LON`` gives
+    ``(None, "ORIGIN", (lat, lon))``.  What is skipped is counted as
+    ``skipped:REASON`` through ``count``.
+    """
+    tag, text, problem = _split_tag(line)
+    if problem is not None:
+        count(f"skipped:{problem}")
+        return None
+    if not text.startswith(("$", "!")):
+        count("skipped:not_nmea")
+        return None
+    body, star, given = text[1:].rpartition("*")
+    if not star:
+        count("skipped:no_checksum")
+        return None
+    if checksum(body) != given.strip().upper():
+        count("skipped:bad_checksum")
+        return None
+    fields = body.split(",")
+    address = fields[0]
+    kind = "PSTK" if address == "PSTK" else address[2:] if len(address) == 5 else address
+    if kind == "PSTK":
+        if len(fields) == 4 and fields[1] == "ORIGIN":
+            try:
+                recorded = (float(fields[2]), float(fields[3]))
+                count("read:PSTK")
+                return (None, "ORIGIN", recorded)
+            except ValueError:
+                count("skipped:malformed:PSTK")
+        else:
+            count("skipped:unknown:PSTK")
+        return None
+    if kind not in KNOWN:
+        count(f"skipped:unknown:{kind or '?'}")
+        return None
+    return (_tag_time(tag), kind, fields)
+
+
+def _base_day(parsed: list[tuple]) -> float:
+    """The UNIX time (s) of the midnight of the log's first dated RMC; 0 without one."""
     for _, kind, fields in parsed:
         if kind == "RMC" and len(fields) >= 10 and len(fields[9]) == 6 and fields[9].isdigit():
             d = fields[9]
@@ -270,9 +305,17 @@ def read_nmea(path: str | Path, *, origin: tuple[float, float] | None = None):
                 day = _dt.date(2000 + int(d[4:]), int(d[2:4]), int(d[:2]))
             except ValueError:
                 continue
-            base_day = (day - _dt.date(1970, 1, 1)).days * 86400.0
-            break
-    rec_origin = next((f for _, k, f in parsed if k == "ORIGIN"), None)
+            return (day - _dt.date(1970, 1, 1)).days * 86400.0
+    return 0.0
+
+
+def _decode_sentences(parsed: list[tuple], base_day: float, count: Callable[[str], None]):
+    """The fixes ``(t, lat, lon, h)``, headings ``(t, psi)`` and yaw rates ``(t, r)``.
+
+    A sentence's time is its TAG block's, else (GGA, RMC) its time of day on the log's
+    date, a jump back by more than 12 h starting a new day, else (HDT, ROT, VTG) the
+    latest timed line's.  Each sentence is counted ``read:TYPE`` or ``skipped:REASON``.
+    """
     fixes: list[tuple[float, float, float, float]] = []
     heads: list[tuple[float, float]] = []
     rates: list[tuple[float, float]] = []
@@ -290,33 +333,12 @@ def read_nmea(path: str | Path, *, origin: tuple[float, float] | None = None):
                 last_tod = tod
                 if t is None:
                     t = base_day + day + tod
-                if kind == "GGA":
-                    if len(fields) < 12:
-                        raise ValueError("fields")
-                    if fields[6] in ("", "0"):
-                        count("skipped:no_fix:GGA")
-                        now = t
-                        continue
-                    lat = _dm(fields[2], fields[3], 2, "S")
-                    lon = _dm(fields[4], fields[5], 3, "W")
-                    h = (float(fields[9]) if fields[9] else 0.0) + (
-                        float(fields[11]) if fields[11] else 0.0)
-                else:
-                    if len(fields) < 10:
-                        raise ValueError("fields")
-                    if fields[2] != "A":
-                        count("skipped:no_fix:RMC")
-                        now = t
-                        continue
-                    lat = _dm(fields[3], fields[4], 2, "S")
-                    lon = _dm(fields[5], fields[6], 3, "W")
-                    h = fixes[-1][3] if fixes else 0.0
-                    if fixes and abs(fixes[-1][0] - t) < 1e-6:
-                        count("skipped:duplicate:RMC")
-                        now = t
-                        continue
+                fix = (_gga_fix(fields, t, count) if kind == "GGA"
+                       else _rmc_fix(fields, t, fixes, count))
                 now = t
-                fixes.append((t, lat, lon, h))
+                if fix is None:
+                    continue
+                fixes.append(fix)
             else:
                 if t is None:
                     t = now
@@ -324,31 +346,90 @@ def read_nmea(path: str | Path, *, origin: tuple[float, float] | None = None):
                     count(f"skipped:untimed:{kind}")
                     continue
                 if kind == "HDT":
-                    if len(fields) < 3 or fields[2] not in ("T", ""):
-                        raise ValueError("fields")
-                    heads.append((t, math.radians(float(fields[1]))))
+                    heads.append((t, _hdt_heading(fields)))
                 elif kind == "ROT":
-                    if len(fields) < 3:
-                        raise ValueError("fields")
-                    if fields[2] != "A":
+                    rate = _rot_rate(fields)
+                    if rate is None:
                         count("skipped:no_fix:ROT")
                         continue
-                    rates.append((t, math.radians(float(fields[1])) / 60.0))
+                    rates.append((t, rate))
                 else:  # VTG: speed and course over ground, no observer takes them
-                    if len(fields) < 9:
-                        raise ValueError("fields")
-                    float(fields[1] or 0.0)
-                    float(fields[5] or 0.0)
+                    _check_vtg(fields)
             count(f"read:{kind}")
         except (ValueError, IndexError):
             count(f"skipped:malformed:{kind}")
-    if not fixes and not heads and not rates:
-        raise ScenarioError(str(path), "holds no usable GGA, RMC, HDT or ROT sentence ("
-                            + (", ".join(f"{k} {v}" for k, v in sorted(counts.items()))
-                               or "empty") + ")")
-    if origin is None:
-        origin = rec_origin if rec_origin is not None else (
-            (fixes[0][1], fixes[0][2]) if fixes else DEFAULT_ORIGIN)
+    return fixes, heads, rates
+
+
+def _gga_fix(fields: list[str], t: float, count: Callable[[str], None]):
+    """A GGA's fix ``(t, lat, lon, h)``, ``h`` the height above the ellipsoid (altitude
+    plus geoid separation, m); None (counted ``no_fix``) for quality 0; ValueError when
+    malformed."""
+    if len(fields) < 12:
+        raise ValueError("fields")
+    if fields[6] in ("", "0"):
+        count("skipped:no_fix:GGA")
+        return None
+    lat = _dm(fields[2], fields[3], 2, "S")
+    lon = _dm(fields[4], fields[5], 3, "W")
+    h = (float(fields[9]) if fields[9] else 0.0) + (
+        float(fields[11]) if fields[11] else 0.0)
+    return (t, lat, lon, h)
+
+
+def _rmc_fix(fields: list[str], t: float, fixes: list[tuple[float, float, float, float]],
+             count: Callable[[str], None]):
+    """An RMC's fix ``(t, lat, lon, h)``, ``h`` the previous fix's (RMC has no height);
+    None (counted) for status V or the time of the previous fix; ValueError when
+    malformed."""
+    if len(fields) < 10:
+        raise ValueError("fields")
+    if fields[2] != "A":
+        count("skipped:no_fix:RMC")
+        return None
+    lat = _dm(fields[3], fields[4], 2, "S")
+    lon = _dm(fields[5], fields[6], 3, "W")
+    h = fixes[-1][3] if fixes else 0.0
+    if fixes and abs(fixes[-1][0] - t) < 1e-6:
+        count("skipped:duplicate:RMC")
+        return None
+    return (t, lat, lon, h)
+
+
+def _hdt_heading(fields: list[str]) -> float:
+    """An HDT's true heading, degrees to rad; ValueError when malformed."""
+    if len(fields) < 3 or fields[2] not in ("T", ""):
+        raise ValueError("fields")
+    return math.radians(float(fields[1]))
+
+
+def _rot_rate(fields: list[str]) -> float | None:
+    """A ROT's rate of turn, degrees per minute to rad/s (positive to starboard); None
+    when its status is not A; ValueError when malformed."""
+    if len(fields) < 3:
+        raise ValueError("fields")
+    if fields[2] != "A":
+        return None
+    return math.radians(float(fields[1])) / 60.0
+
+
+def _check_vtg(fields: list[str]) -> None:
+    """A VTG's course and speed over ground parse (ValueError if not); neither is kept."""
+    if len(fields) < 9:
+        raise ValueError("fields")
+    float(fields[1] or 0.0)
+    float(fields[5] or 0.0)
+
+
+def _measurement_log(path: Path, fixes: list[tuple[float, float, float, float]],
+                     heads: list[tuple[float, float]], rates: list[tuple[float, float]],
+                     origin: tuple[float, float], counts: dict[str, int]):
+    """The :class:`~shiptrack.io.replay.MeasurementLog`: fixes to north-east metres
+    about ``origin`` (:func:`shiptrack.io.geodesy.geodetic_to_ned`), headings wrapped,
+    every time relative to the earliest stamp."""
+    from shiptrack.io.replay import MeasurementLog
+    from shiptrack.model.dynamics import wrap_angle
+
     stamps = [f[0] for f in fixes] + [x[0] for x in heads] + [x[0] for x in rates]
     start = min(stamps)
     if fixes:
@@ -363,8 +444,6 @@ def read_nmea(path: str | Path, *, origin: tuple[float, float] | None = None):
             return np.zeros(0), np.zeros(0)
         a = np.array(items)
         return a[:, 0] - start, a[:, 1]
-
-    from shiptrack.model.dynamics import wrap_angle
 
     head_t, head = series(heads)
     rate_t, rate = series(rates)
