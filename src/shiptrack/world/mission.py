@@ -445,7 +445,30 @@ def plan_path(waypoints: ArrayLike, speed: float, accel: float, lateral_accel: f
         Too few or repeated waypoints (``mission.waypoints``), a turn longer than its
         legs allow (``mission.turn_radius``), a reversal, or a first or last leg too
         short to start or stop (``mission.accel``).
+
+    Notes
+    -----
+    The steps: the legs (:func:`_legs`), one turn per inner waypoint
+    (:func:`_corner_turns`), the straights left between the turns
+    (:func:`_free_lengths`), the turn speed and each straight's peak speed
+    (:func:`_turn_speed`), then the segments and speed phases in order
+    (:func:`_assemble`).
     """
+    wp, length, chi = _legs(waypoints)
+    turns = _corner_turns(wp, chi, turn_radius)
+    tl = [0.0] + [t[2] for t in turns] + [0.0]  # tangent length at each waypoint
+    free = _free_lengths(length, tl, turn_radius)
+    n_in = [0.0] + [1.0] * (len(length) - 1)
+    n_out = [1.0] * (len(length) - 1) + [0.0]
+    u_t, peaks = _turn_speed(free, n_in, n_out, bool(turns), speed, accel, lateral_accel,
+                             turn_radius)
+    return _assemble(wp, chi, tl, free, turns, n_in, n_out, u_t, peaks, accel)
+
+
+def _legs(waypoints: ArrayLike) -> tuple[Array, Array, Array]:
+    """``(wp, length, chi)``: the waypoints as an (n, 2) array, each leg's length (m) and
+    course (rad, unwrapped); MissionError (``mission.waypoints``) for fewer than 2 or
+    two equal consecutive waypoints."""
     wp = np.array(waypoints, dtype=float)
     if wp.ndim != 2 or wp.shape[0] < 2 or wp.shape[1] != 2:
         raise MissionError("mission.waypoints", "a path needs at least 2 waypoints [x, y]")
@@ -456,6 +479,17 @@ def plan_path(waypoints: ArrayLike, speed: float, accel: float, lateral_accel: f
             raise MissionError("mission.waypoints", f"waypoints {i} and {i + 1} are the same "
                                f"point {wp[i].tolist()}; give distinct consecutive waypoints")
     chi = np.unwrap(np.arctan2(legs[:, 1], legs[:, 0]))
+    return wp, length, chi
+
+
+def _corner_turns(wp: Array, chi: Array,
+                  turn_radius: float) -> list[tuple[float, float, float, float]]:
+    """``(delta, L, T, cut)`` per inner waypoint: the turn angle (the short way), the
+    turn's arc length, its tangent length and its corner cut (zeros for no turn).
+
+    Adjusts ``chi`` in place so that each leg's course differs from the one before by
+    ``delta``; MissionError (``mission.waypoints``) where the path turns back on itself.
+    """
     turns: list[tuple[float, float, float, float]] = []  # (delta, L, T, cut) per inner wp
     for j in range(1, wp.shape[0] - 1):
         delta = float(wrap_angle(chi[j] - chi[j - 1]))
@@ -470,7 +504,12 @@ def plan_path(waypoints: ArrayLike, speed: float, accel: float, lateral_accel: f
         half = _Turn(np.zeros(2), 0.0, abs(delta), L).position(np.array([0.5 * L]))[0]
         T = float(half[0] + half[1] * math.tan(0.5 * abs(delta)))
         turns.append((delta, L, T, math.hypot(T - half[0], half[1])))
-    tl = [0.0] + [t[2] for t in turns] + [0.0]  # tangent length at each waypoint
+    return turns
+
+
+def _free_lengths(length: Array, tl: list[float], turn_radius: float) -> list[float]:
+    """Each leg's straight between the turns' tangent lengths ``tl``, m; MissionError
+    (``mission.turn_radius``) where the turns need more than the leg."""
     for i, L in enumerate(length):
         if tl[i] + tl[i + 1] > L * (1 + 1e-12):
             raise MissionError(
@@ -478,11 +517,18 @@ def plan_path(waypoints: ArrayLike, speed: float, accel: float, lateral_accel: f
                 f"{tl[i] + tl[i + 1]:.4g} m of leg {i} (waypoint {i} to {i + 1}), which is "
                 f"{L:.4g} m long; give a smaller turn radius or longer legs (mission."
                 "waypoints)")
-    # speeds: every turn at u_t; find the largest u_t whose ramps fit every straight
-    free = [length[i] - tl[i] - tl[i + 1] for i in range(len(length))]
-    n_in = [0.0] + [1.0] * (len(length) - 1)
-    n_out = [1.0] * (len(length) - 1) + [0.0]
+    return [length[i] - tl[i] - tl[i + 1] for i in range(len(length))]
 
+
+def _turn_speed(free: list[float], n_in: list[float], n_out: list[float], has_turns: bool,
+                speed: float, accel: float, lateral_accel: float,
+                turn_radius: float) -> tuple[float, list[float]]:
+    """``(u_t, peaks)``: every turn at ``u_t``, the largest speed up to
+    ``min(U_cruise, sqrt(a_lat / kappa_m))`` whose ramps fit every straight (bisection),
+    and each straight's peak speed (:func:`_peak`).
+
+    MissionError (``mission.accel``) when no positive turn speed fits.
+    """
     def fits(ut: float) -> list | None:
         peaks = []
         for i, f in enumerate(free):
@@ -492,7 +538,7 @@ def plan_path(waypoints: ArrayLike, speed: float, accel: float, lateral_accel: f
             peaks.append(p)
         return peaks
 
-    u_t = min(speed, math.sqrt(lateral_accel * turn_radius)) if turns else 0.0
+    u_t = min(speed, math.sqrt(lateral_accel * turn_radius)) if has_turns else 0.0
     peaks = fits(u_t)
     if peaks is None:
         lo, hi = 0.0, u_t
@@ -507,13 +553,23 @@ def plan_path(waypoints: ArrayLike, speed: float, accel: float, lateral_accel: f
                                "the turn speed that mission.speed, mission.lateral_accel and "
                                "mission.turn_radius set; give a larger mission.accel or "
                                "longer legs")
+    return u_t, peaks
+
+
+def _assemble(wp: Array, chi: Array, tl: list[float], free: list[float],
+              turns: list[tuple[float, float, float, float]], n_in: list[float],
+              n_out: list[float], u_t: float, peaks: list[float], accel: float) -> PathPlan:
+    """The :class:`PathPlan`: per leg a line segment with its ramp up, cruise and ramp
+    down phases, then the turn at its end (constant ``u_t``), with the switching points
+    and the legs' shares of the path; MissionError (``mission.waypoints``) for a path
+    with no length."""
     segments: list = []
     phases: list = []
     switch = []
     cuts = np.array([t[3] for t in turns])
     s = t = 0.0
     bounds = [0.0]
-    for i in range(len(length)):
+    for i in range(len(free)):
         e = np.array([math.cos(chi[i]), math.sin(chi[i])])
         start = wp[i] + tl[i] * e
         segments.append(("line", s, free[i], start, float(chi[i])))
