@@ -348,11 +348,16 @@ def expand(source: str | os.PathLike[str] | Mapping[str, Any], *, validate: bool
     ScenarioError
         Naming the spec key: an unknown key, an empty grid, a bad distribution,
         a bad value.
-    """
-    from shiptrack.io.scenario import load_scenario
-    from shiptrack.sim.compiled.batch import MAX_RUNS
-    from shiptrack.sim.metrics import METRICS
 
+    Notes
+    -----
+    The steps, in the order their errors are raised: the spec's keys and base, the
+    ``[set]`` keys (:func:`_fixed_keys`), the ``[grid]`` (:func:`_grid_keys`), the
+    ``[random]`` draws (:func:`_random_keys`), each key varied or set once
+    (:func:`_sections`), the points (:func:`_points`), the metrics
+    (:func:`_metric_names`), and each point's scenario and seed keys
+    (:func:`_point_seed_keys`).
+    """
     spec, folder = read_spec(source)
     unknown = sorted(set(spec) - set(SPEC_KEYS))
     if unknown:
@@ -363,11 +368,41 @@ def expand(source: str | os.PathLike[str] | Mapping[str, Any], *, validate: bool
     seeds = _int_key(spec, "seeds", 1, 1)
     seed = _int_key(spec, "seed", 0, 0)
 
+    fixed = _fixed_keys(spec)
+    grid = _grid_keys(spec)
+    rand = _random_keys(spec)
+    sections = _sections(grid, rand, fixed)
+    varied = list(sections)
+    points = _points(grid, rand, seeds)
+
+    metrics = _metric_names(spec)
+    timeseries = spec.get("timeseries", False)
+    if not isinstance(timeseries, bool):
+        raise ScenarioError("timeseries", f"expected true or false, got {show(timeseries)}")
+    chunk = _int_key(spec, "chunk", _default_chunk(len(points) * seeds), 1)
+
+    if validate:
+        seed_keys = _point_seed_keys(base, fixed, varied, sections, points)
+    else:
+        seed_keys = [[] for _ in points]
+    normal = {k: v for k, v in spec.items()}
+    return Sweep(base=base, base_sha256=base_sha, fixed=fixed, varied=varied,
+                 sections=sections, points=points, seeds=seeds, seed=seed,
+                 seed_keys=seed_keys, metrics=list(metrics), timeseries=timeseries,
+                 chunk=chunk, spec=normal)
+
+
+def _fixed_keys(spec: dict) -> dict[str, Any]:
+    """The ``[set]`` table: the scenario keys every run sets, each checked a scenario key."""
     fixed = {_strip(k, "set"): v for k, v in
              _flatten_spec(spec.get("set", {}), "set", lambda v: False).items()}
     for key in fixed:
         _check_scenario_key(key, f"set.{key}")
+    return fixed
 
+
+def _grid_keys(spec: dict) -> dict[str, list]:
+    """The ``[grid]`` table: each scenario key with its non-empty list of values."""
     grid: dict[str, list] = {}
     if "grid" in spec:
         flat = _flatten_spec(spec["grid"], "grid", lambda v: False)
@@ -382,9 +417,13 @@ def expand(source: str | os.PathLike[str] | Mapping[str, Any], *, validate: bool
             if not values:
                 raise ScenarioError(where, "empty list of values")
             grid[key] = values
+    return grid
 
+
+def _random_keys(spec: dict) -> dict[str, list]:
+    """The ``[random]`` table: each scenario key with its ``random.samples`` values,
+    drawn from its distribution with ``random.seed`` (:func:`_draw`)."""
     rand: dict[str, list] = {}
-    samples = 0
     if "random" in spec:
         table = spec["random"]
         if not isinstance(table, dict):
@@ -400,7 +439,13 @@ def expand(source: str | os.PathLike[str] | Mapping[str, Any], *, validate: bool
             key = _strip(where, "random")
             _check_scenario_key(key, where)
             rand[key] = _draw(key, dist, samples, rseed)
+    return rand
 
+
+def _sections(grid: Mapping[str, list], rand: Mapping[str, list],
+              fixed: Mapping[str, Any]) -> dict[str, str]:
+    """Each varied key's section (``"grid"`` or ``"random"``), grid keys first; a key
+    varied twice, or both varied and set, is refused."""
     sections = {k: "grid" for k in grid}
     for key in rand:
         if key in sections:
@@ -409,7 +454,13 @@ def expand(source: str | os.PathLike[str] | Mapping[str, Any], *, validate: bool
     for key in fixed:
         if key in sections:
             raise ScenarioError(f"set.{key}", f"also in [{sections[key]}]; a key is set once")
-    varied = list(sections)
+    return sections
+
+
+def _points(grid: Mapping[str, list], rand: Mapping[str, list], seeds: int) -> list[list]:
+    """The points: every grid combination times every random sample, values in the order
+    of :func:`_sections`; more than ``MAX_RUNS`` runs with the seeds is refused."""
+    from shiptrack.sim.compiled.batch import MAX_RUNS
 
     grid_points = list(product(*grid.values())) if grid else [()]
     rand_points = list(zip(*rand.values())) if rand else [()]
@@ -417,6 +468,13 @@ def expand(source: str | os.PathLike[str] | Mapping[str, Any], *, validate: bool
     if len(points) * seeds > MAX_RUNS:
         raise ScenarioError("seeds", f"{len(points)} points x {seeds} seeds = "
                             f"{len(points) * seeds} runs; at most {MAX_RUNS} per sweep")
+    return points
+
+
+def _metric_names(spec: dict) -> list[str]:
+    """The ``metrics`` key: a name or a non-empty list of names of
+    :data:`shiptrack.sim.metrics.METRICS` (default all)."""
+    from shiptrack.sim.metrics import METRICS
 
     metrics = spec.get("metrics", list(METRICS))
     if isinstance(metrics, str):
@@ -428,32 +486,29 @@ def expand(source: str | os.PathLike[str] | Mapping[str, Any], *, validate: bool
         if m not in METRICS:
             raise ScenarioError("metrics", f"unknown metric {show(m)}; valid: "
                                 f"{', '.join(METRICS)}")
-    timeseries = spec.get("timeseries", False)
-    if not isinstance(timeseries, bool):
-        raise ScenarioError("timeseries", f"expected true or false, got {show(timeseries)}")
-    chunk = _int_key(spec, "chunk", _default_chunk(len(points) * seeds), 1)
+    return metrics
+
+
+def _point_seed_keys(base: str, fixed: Mapping[str, Any], varied: list[str],
+                     sections: dict[str, str], points: list[list]) -> list[list[str]]:
+    """Each point's scenario loaded (a bad value is refused naming its spec key,
+    :func:`_spec_error`) and its seed keys that the spec does not set (equal lists
+    shared)."""
+    from shiptrack.io.scenario import load_scenario
+    from shiptrack.sim.compiled.batch import seed_keys as seed_keys_of  # imports numba
 
     seed_keys: list[list[str]] = []
-    if validate:
-        from shiptrack.sim.compiled.batch import seed_keys as seed_keys_of  # imports numba
-
-        given = set(fixed) | set(varied)
-        cache: dict[str, list[str]] = {}
-        for i, values in enumerate(points):
-            over = {**fixed, **dict(zip(varied, values, strict=True))}
-            try:
-                sc = load_scenario(base, over)
-            except ScenarioError as exc:
-                raise _spec_error(exc, sections, fixed, i, over) from None
-            keys = [k for k in seed_keys_of(sc) if k not in given]
-            seed_keys.append(cache.setdefault(json.dumps(keys), keys))
-    else:
-        seed_keys = [[] for _ in points]
-    normal = {k: v for k, v in spec.items()}
-    return Sweep(base=base, base_sha256=base_sha, fixed=fixed, varied=varied,
-                 sections=sections, points=points, seeds=seeds, seed=seed,
-                 seed_keys=seed_keys, metrics=list(metrics), timeseries=timeseries,
-                 chunk=chunk, spec=normal)
+    given = set(fixed) | set(varied)
+    cache: dict[str, list[str]] = {}
+    for i, values in enumerate(points):
+        over = {**fixed, **dict(zip(varied, values, strict=True))}
+        try:
+            sc = load_scenario(base, over)
+        except ScenarioError as exc:
+            raise _spec_error(exc, sections, fixed, i, over) from None
+        keys = [k for k in seed_keys_of(sc) if k not in given]
+        seed_keys.append(cache.setdefault(json.dumps(keys), keys))
+    return seed_keys
 
 
 def _spec_error(exc: ScenarioError, sections: dict[str, str], fixed: dict, point: int,
