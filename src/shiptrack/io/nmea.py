@@ -193,6 +193,10 @@ def _tod(text: str) -> float:
     return 3600.0 * h + 60.0 * m + s
 
 
+#: A GNSS fix ``(t, lat, lon, h)``: s, degrees, degrees, m above the ellipsoid.
+_Fix = tuple[float, float, float, float]
+
+
 def read_nmea(path: str | Path, *, origin: tuple[float, float] | None = None):
     """An NMEA 0183 log as a :class:`~shiptrack.io.replay.MeasurementLog` (with counts).
 
@@ -309,14 +313,15 @@ def _base_day(parsed: list[tuple]) -> float:
     return 0.0
 
 
-def _decode_sentences(parsed: list[tuple], base_day: float, count: Callable[[str], None]):
+def _decode_sentences(parsed: list[tuple], base_day: float, count: Callable[[str], None]
+                      ) -> tuple[list[_Fix], list[tuple[float, float]], list[tuple[float, float]]]:
     """The fixes ``(t, lat, lon, h)``, headings ``(t, psi)`` and yaw rates ``(t, r)``.
 
     A sentence's time is its TAG block's, else (GGA, RMC) its time of day on the log's
     date, a jump back by more than 12 h starting a new day, else (HDT, ROT, VTG) the
     latest timed line's.  Each sentence is counted ``read:TYPE`` or ``skipped:REASON``.
     """
-    fixes: list[tuple[float, float, float, float]] = []
+    fixes: list[_Fix] = []
     heads: list[tuple[float, float]] = []
     rates: list[tuple[float, float]] = []
     now: float | None = None
@@ -361,7 +366,7 @@ def _decode_sentences(parsed: list[tuple], base_day: float, count: Callable[[str
     return fixes, heads, rates
 
 
-def _gga_fix(fields: list[str], t: float, count: Callable[[str], None]):
+def _gga_fix(fields: list[str], t: float, count: Callable[[str], None]) -> _Fix | None:
     """A GGA's fix ``(t, lat, lon, h)``, ``h`` the height above the ellipsoid (altitude
     plus geoid separation, m); None (counted ``no_fix``) for quality 0; ValueError when
     malformed."""
@@ -377,8 +382,8 @@ def _gga_fix(fields: list[str], t: float, count: Callable[[str], None]):
     return (t, lat, lon, h)
 
 
-def _rmc_fix(fields: list[str], t: float, fixes: list[tuple[float, float, float, float]],
-             count: Callable[[str], None]):
+def _rmc_fix(fields: list[str], t: float, fixes: list[_Fix],
+             count: Callable[[str], None]) -> _Fix | None:
     """An RMC's fix ``(t, lat, lon, h)``, ``h`` the previous fix's (RMC has no height);
     None (counted) for status V or the time of the previous fix; ValueError when
     malformed."""
@@ -421,7 +426,7 @@ def _check_vtg(fields: list[str]) -> None:
     float(fields[5] or 0.0)
 
 
-def _measurement_log(path: Path, fixes: list[tuple[float, float, float, float]],
+def _measurement_log(path: Path, fixes: list[_Fix],
                      heads: list[tuple[float, float]], rates: list[tuple[float, float]],
                      origin: tuple[float, float], counts: dict[str, int]):
     """The :class:`~shiptrack.io.replay.MeasurementLog`: fixes to north-east metres
