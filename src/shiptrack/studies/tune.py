@@ -540,42 +540,27 @@ def tune(source: str, controller: str, overrides: Mapping[str, Any] | None = Non
         The content of ``tune.json`` (:func:`write_report`): the tuned ``gains``
         (scenario keys), the rule's, the held-out comparison with paired
         intervals, every evaluation and the cost's definition.
-    """
-    from shiptrack.studies.compare import check_names, spec_of
-    from shiptrack.studies.compare_report import is_oracle
 
+    Notes
+    -----
+    The steps: the problem, the keys the name fixes (:func:`_problem`); the atan law
+    goes to :func:`_tune_atan`; else the rule's gains (:func:`_rule_gains`), the coarse
+    grid, Sobol samples and a refinement from the best point (:func:`_grid`,
+    :func:`_samples`, :func:`_refine`), the tuned and the rule's gains on held-out seeds
+    (:func:`_held_out_context`) and the report (:func:`_tune_result`).
+    """
     opt = options or TuneOptions()
     opt.check()
     hook = progress or (lambda d, t: None)
     start = time.perf_counter()
     user = dict(overrides or {})
-    check_names([controller])
-    spec = spec_of(controller)
-    clash = sorted(set(user) & (set(spec.overrides) | {"controller.tuning"}))
-    if clash:
-        raise ScenarioError(f"--set {clash[0]}", f"is set by the controller name {controller} "
-                            "and the tuning; leave it out")
-    base = _load(source, user)
-    loop = "sampled" if base.sampled is not None else "continuous"
-    check_names([controller], loop)
-    fixed = {**user, **{k: v for k, v in spec.overrides.items() if k != "controller.tuning"}}
-    if opt.t_final is not None:
-        fixed["simulation.t_final"] = float(opt.t_final)
-    rule_sc = _load(source, {**fixed, "controller.tuning": "bandwidth"})
+    base, loop, fixed, rule_sc = _problem(source, controller, user, opt)
     cfg = rule_sc.config
     params = free_parameters(cfg)
     hook(1, 5)
     if cfg["controller.type"] == "atan":
         return _tune_atan(source, controller, user, fixed, out, opt, hook, start, rule_sc)
-    rule = {"controller.tuning": "scenario"}
-    for p in params:
-        if p.key == "controller.bandwidth":
-            rule[p.key] = [float(x) for x in cfg["controller.bandwidth"]]
-        elif p.key == "controller.damping":
-            rule[p.key] = float(cfg["controller.damping"])
-        elif p.base is not None:
-            rule[p.key] = list(p.base)
-    rule = {k: v for k, v in rule.items() if k != "controller.tuning"}
+    rule = _rule_gains(cfg, params)
     fixed["controller.tuning"] = "scenario"
     s = _budget(_d.cost_setup(source, fixed, rule_sc), source, user)
     variants = _d._variants(s)
@@ -595,24 +580,90 @@ def tune(source: str, controller: str, overrides: Mapping[str, Any] | None = Non
     refused = [{"gains": p["gains"], "why": p["refused"]} for p in ctx.evaluated.values()
                if "refused" in p]
     chosen = min(tuning_points, key=objective)
-    # Held-out: the scenario's own horizon.
-    if opt.t_final is not None:
-        fixed_h = {k: v for k, v in fixed.items() if k != "simulation.t_final"}
-        if "simulation.t_final" in user:  # the user's horizon, not the tuning's
-            fixed_h["simulation.t_final"] = user["simulation.t_final"]
-        ctx_h = dataclasses.replace(ctx, fixed=fixed_h, evaluated={})
-        ctx_h.s = dataclasses.replace(s, t_final=float(base.options.t_final))
-    else:
-        ctx_h = ctx
+    ctx_h = _held_out_context(ctx, fixed, user, base, opt)
     held = {"tuned": _evaluate(ctx_h, chosen["gains"], held_out=True),
             "rule": _evaluate(ctx_h, rule, held_out=True)}
     hook(4, 5)
+    result = _tune_result(source, controller, user, opt, base=base, loop=loop, cfg=cfg,
+                          params=params, rule=rule, ctx=ctx, keys=keys, chosen=chosen,
+                          held=held, refinement=refinement, tuning_points=tuning_points,
+                          refused=refused)
+    result["wall_s"] = time.perf_counter() - start
+    hook(5, 5)
+    return result
+
+
+def _problem(source: str, controller: str, user: Mapping[str, Any],
+             opt: TuneOptions) -> tuple[Any, str, dict[str, Any], Any]:
+    """``(base, loop, fixed, rule_sc)``: the scenario with the user's keys, its loop
+    (``"sampled"`` or ``"continuous"``), the keys every tuning run fixes (the user's, the
+    controller name's, the tuning horizon) and the scenario at the bandwidth rule's gains.
+
+    Raises :class:`ScenarioError` for an unknown name, one that does not run on the
+    scenario's loop, or a ``--set`` key the name sets.
+    """
+    from shiptrack.studies.compare import check_names, spec_of
+
+    check_names([controller])
+    spec = spec_of(controller)
+    clash = sorted(set(user) & (set(spec.overrides) | {"controller.tuning"}))
+    if clash:
+        raise ScenarioError(f"--set {clash[0]}", f"is set by the controller name {controller} "
+                            "and the tuning; leave it out")
+    base = _load(source, user)
+    loop = "sampled" if base.sampled is not None else "continuous"
+    check_names([controller], loop)
+    fixed = {**user, **{k: v for k, v in spec.overrides.items() if k != "controller.tuning"}}
+    if opt.t_final is not None:
+        fixed["simulation.t_final"] = float(opt.t_final)
+    rule_sc = _load(source, {**fixed, "controller.tuning": "bandwidth"})
+    return base, loop, fixed, rule_sc
+
+
+def _rule_gains(cfg: Mapping[str, Any], params: list[Param]) -> dict[str, Any]:
+    """The bandwidth rule's value of each free parameter, as scenario keys."""
+    rule: dict[str, Any] = {}
+    for p in params:
+        if p.key == "controller.bandwidth":
+            rule[p.key] = [float(x) for x in cfg["controller.bandwidth"]]
+        elif p.key == "controller.damping":
+            rule[p.key] = float(cfg["controller.damping"])
+        elif p.base is not None:
+            rule[p.key] = list(p.base)
+    return rule
+
+
+def _held_out_context(ctx: _Ctx, fixed: Mapping[str, Any], user: Mapping[str, Any],
+                      base: Any, opt: TuneOptions) -> _Ctx:
+    """The context of the held-out runs: the scenario's own horizon (the user's, when
+    given) in place of a shorter tuning horizon ``opt.t_final``."""
+    if opt.t_final is None:
+        return ctx
+    fixed_h = {k: v for k, v in fixed.items() if k != "simulation.t_final"}
+    if "simulation.t_final" in user:  # the user's horizon, not the tuning's
+        fixed_h["simulation.t_final"] = user["simulation.t_final"]
+    ctx_h = dataclasses.replace(ctx, fixed=fixed_h, evaluated={})
+    ctx_h.s = dataclasses.replace(ctx.s, t_final=float(base.options.t_final))
+    return ctx_h
+
+
+def _tune_result(source: str, controller: str, user: Mapping[str, Any], opt: TuneOptions, *,
+                 base: Any, loop: str, cfg: Mapping[str, Any], params: list[Param],
+                 rule: dict[str, Any], ctx: _Ctx, keys: list[str], chosen: dict,
+                 held: dict[str, dict], refinement: list, tuning_points: list[dict],
+                 refused: list[dict]) -> dict[str, Any]:
+    """The content of ``tune.json`` (``wall_s`` left None for the caller to set): the
+    paired held-out differences, the verdict and the Pareto front of the tuning points
+    included."""
+    from shiptrack.studies.compare_report import is_oracle
+
+    s, det = ctx.s, ctx.deterministic
     same = _key(chosen["gains"]) == _key(rule)
     diff = _paired(held["tuned"], held["rule"])
     verdict = _verdict(diff, same)
     front = _d.pareto_front([(p["error_m"]["mean"], p["force_N"]["mean"])
                              for p in tuning_points])
-    result = {
+    return {
         "format": FORMAT, "scenario": str(source), "controller": controller,
         "oracle": is_oracle(controller), "overrides": user, "loop": loop,
         "vessel": base.vessel.name, "fingerprint": _fingerprint(base),
@@ -640,9 +691,6 @@ def tune(source: str, controller: str, overrides: Mapping[str, Any] | None = Non
         "command": command(source, controller, user, opt),
         "wall_s": None,
     }
-    result["wall_s"] = time.perf_counter() - start
-    hook(5, 5)
-    return result
 
 
 def _within(params: list[Param], gains: Mapping[str, Any]) -> bool:
