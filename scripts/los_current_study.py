@@ -14,7 +14,10 @@ is below plain LOS's, the worst ratio and ALOS's steady mean |y_e| (legs past
 
 Usage::
 
-    PYTHONPATH=src python scripts/los_current_study.py [N] [SEED] [--jobs J]
+    PYTHONPATH=src python scripts/los_current_study.py [N] [SEED] [--jobs J] [--set KEY=VALUE]
+
+``--set`` (repeatable) overrides a scenario key for every run, the value read as
+TOML, e.g. ``--set mission.speed=2.0 --set guidance.anti_windup=false``.
 
 (docs/missions.md, "Path following (LOS)").  Each run is one readable
 sampled-loop run of 680 s simulated (about a minute of CPU here).
@@ -24,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import tomllib
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
@@ -47,13 +51,14 @@ def cross_track(x: np.ndarray, y: np.ndarray, waypoints: np.ndarray, skip: float
     return np.concatenate(out)
 
 
-def one(args: tuple[str, float]) -> tuple[float, float, float]:
+def one(args: tuple[str, float, dict]) -> tuple[float, float, float]:
     """``(rms, steady mean |y_e|, samples)`` of one law under one current direction."""
     from shiptrack import simulate
     from shiptrack.io.scenario import load_scenario
 
-    law, direction = args
-    sc = load_scenario("otter-waypoints", {"guidance.law": law, "current.direction": direction,
+    law, direction, extra = args
+    sc = load_scenario("otter-waypoints", {**extra, "guidance.law": law,
+                                           "current.direction": direction,
                                            "simulation.output_dt": 0.5})
     res = simulate(sc)
     if res.status.value != "ok":
@@ -70,9 +75,15 @@ def main() -> None:
     parser.add_argument("n", nargs="?", type=int, default=100, help="current directions")
     parser.add_argument("seed", nargs="?", type=int, default=0, help="seed of the directions")
     parser.add_argument("--jobs", type=int, default=1, help="worker processes")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="scenario override for every run (value as TOML)")
     opts = parser.parse_args()
+    extra = {}
+    for item in opts.set:
+        key, _, value = item.partition("=")
+        extra[key.strip()] = tomllib.loads(f"v = {value}")["v"]
     directions = np.random.default_rng(opts.seed).uniform(0.0, 2.0 * math.pi, opts.n)
-    tasks = [(law, float(d)) for d in directions for law in ("los", "alos")]
+    tasks = [(law, float(d), extra) for d in directions for law in ("los", "alos")]
     with ProcessPoolExecutor(opts.jobs) as pool:
         got = list(pool.map(one, tasks))
     ratios, steady = [], []
@@ -83,7 +94,8 @@ def main() -> None:
         steady.append(mean_abs)
         print(f"{math.degrees(d):14.1f} {los:10.3f} {alos:11.3f} {alos / los:7.3f}")
     ratios = np.array(ratios)
-    print(f"N = {opts.n} directions (seed {opts.seed}), 0.3 m/s current")
+    print(f"N = {opts.n} directions (seed {opts.seed}), 0.3 m/s current"
+          + (f", {extra}" if extra else ""))
     print(f"median ratio ALOS/LOS of cross-track RMS: {np.median(ratios):.3f}")
     print(f"ALOS below LOS in {np.mean(ratios < 1.0):.0%}; worst ratio {ratios.max():.3f}")
     print(f"ALOS steady mean |y_e| (legs past {STEADY:g} m): max {max(steady):.3f} m")

@@ -130,3 +130,79 @@ def test_heading_filter_turns_the_short_way_across_pi():
     for _ in range(4000):
         psi_f += 0.01 * heading_filter_rate(psi_f, 3.0, 0.0, 0.5)
     assert psi_f == pytest.approx(3.0, abs=1e-6)
+
+
+def test_ilos_integral_bound_is_the_crab_angle_bound():
+    law = LineOfSight("ilos", lookahead=15.0, kappa=0.5, max_crab=0.3)
+    bound = law.integral_bound
+    # At |y_int| = bound and y_e = 0 the heading correction atan(kappa y_int / Delta) is max_crab.
+    assert math.atan(0.5 * bound / 15.0) == pytest.approx(0.3, abs=1e-12)
+    assert law.heading(0.0, 0.0, bound) == pytest.approx(-0.3, abs=1e-12)
+    assert LineOfSight("alos").integral_bound == LineOfSight("los").integral_bound == math.inf
+    for crab in (0.0, math.pi / 2, -0.1, math.nan):
+        with pytest.raises(ValueError, match="max_crab"):
+            LineOfSight("ilos", max_crab=crab)
+
+
+def test_ilos_integral_stays_bounded_under_a_persistent_error():
+    """Without the projection y_int grows as t^(1/3) under a fixed y_e; with it, it stops at
+    the bound (the path follower steps the law, PathFollowing.step)."""
+    from shiptrack.blocks import Estimate
+    from shiptrack.control.path_following import PathFollowing
+
+    law = LineOfSight("ilos", lookahead=10.0, kappa=0.5, max_crab=0.2)
+    ctrl = PathFollowing([[0.0, 0.0], [1e6, 0.0]], 2.0, law, np.diag([100.0, 100.0, 50.0]),
+                         np.diag([50.0, 50.0, 20.0]), period=0.5)
+    state = ctrl.initial_state()
+    unbounded = 0.0
+    for k in range(4000):                  # held 5 m to starboard of the leg for 2000 s
+        _, state = ctrl.step(state, Estimate([0.0, 5.0, 0.0], [2.0, 0.0, 0.0]), 0.5 * k)
+        unbounded += 0.5 * law.rate(5.0, unbounded)
+        assert abs(state.z) <= law.integral_bound
+    assert state.z == pytest.approx(law.integral_bound, rel=1e-12)
+    assert unbounded > 2.0 * law.integral_bound   # what Borhaug's form alone reaches
+
+
+WRAP_CASES = [0.0, -0.0, math.pi, -math.pi, math.nextafter(math.pi, 0.0),
+              math.nextafter(math.pi, 4.0), math.nextafter(-math.pi, 0.0),
+              math.nextafter(-math.pi, -4.0), 3 * math.pi, -3 * math.pi, 2 * math.pi,
+              -2 * math.pi, 1e-300, 0.5, -2.5, 7.0, -7.0, 100.0, -1e4, 1e6]
+
+
+def _old_ssa(angle: float) -> float:
+    """The ``_ssa`` that path_following.py and blocks/los.py had: Python's floored ``%``."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@pytest.mark.parametrize("angle", WRAP_CASES)
+def test_wrap_angle_forms_agree_with_the_old_ssa(angle):
+    """The readable and compiled ``wrap_angle`` (that replace ``_ssa``) are the same map to
+    [-pi, pi), to rounding of the argument's size, and both send +-pi to -pi."""
+    from shiptrack.model.dynamics import wrap_angle
+    from shiptrack.sim.compiled.equations import wrap_angle as wrap_compiled
+
+    readable = float(wrap_angle(angle))
+    compiled = wrap_compiled(angle)
+    assert readable == compiled                      # the same formula, bit for bit
+    tol = 4 * math.ulp(max(abs(angle), math.pi))
+    gap = abs(readable - _old_ssa(angle))
+    assert min(gap, abs(gap - 2 * math.pi)) <= tol   # equal on the circle
+    assert -math.pi - tol <= readable <= math.pi + tol
+    # the two ends of a turn: the image of the same point on the circle, i.e. -pi
+    if angle in (math.pi, -math.pi, 3 * math.pi, -3 * math.pi):
+        assert readable == -math.pi and _old_ssa(angle) == -math.pi
+    if -math.pi <= angle < math.pi and angle + math.pi < 2 * math.pi:
+        assert readable == angle                     # exact inside its range (the old form
+        #                                              rounded: (a + pi) - pi)
+
+
+def test_wrap_angle_just_below_pi_gives_minus_pi_less_an_ulp():
+    """The one edge where the forms differ: a = pi - ulp, where a + pi rounds up to 2 pi.
+    The old ``_ssa`` gives exactly -pi, ``wrap_angle`` a - 2 pi, one ulp below -pi: the same
+    point on the circle (both are within 1e-15 rad of pi - ulp, modulo 2 pi)."""
+    from shiptrack.model.dynamics import wrap_angle
+
+    a = math.nextafter(math.pi, 0.0)
+    assert _old_ssa(a) == -math.pi
+    assert float(wrap_angle(a)) == a - 2 * math.pi < -math.pi
+    assert float(wrap_angle(a)) + 2 * math.pi == pytest.approx(a, abs=1e-15)

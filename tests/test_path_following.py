@@ -15,7 +15,9 @@ import pytest
 from shiptrack.blocks import Estimate
 from shiptrack.control.guidance import LineOfSight
 from shiptrack.control.path_following import PathFollowing
+from shiptrack.control.windup import SurgeYawBudget
 from shiptrack.sim.sampled_loop import LoopOptions, simulate_sampled
+from shiptrack.world.actuators import Actuators
 from shiptrack.world.current import ConstantCurrent
 from shiptrack.world.environment import Environment
 from shiptrack.world.reference import Line
@@ -105,16 +107,91 @@ def test_bad_waypoints_are_refused(vessel):
         PathFollowing(WAYPOINTS, -1.0, LineOfSight(), vessel.M, vessel.D, 0.5)
 
 
-@pytest.mark.parametrize("kind", ["los", "ilos", "alos"])
+# ---------------------------------------------------------------- anti-windup (issue 21)
+def _saturated(vessel, budget, *, surge_limit, yaw_limit, psi0, t_final):
+    """From rest on a 5 km leg north, the plant's force limited per axis (the loop's
+    Actuators); the controller saturates to ``budget`` (None: no anti-windup)."""
+    controller = PathFollowing(
+        WAYPOINTS, SPEED, LineOfSight("los", lookahead=60.0), vessel.M, vessel.D, period=0.5,
+        heading_bandwidth=0.2, speed_bandwidth=0.1, budget=budget,
+        reference=Line(np.zeros(3), np.array([SPEED, 0.0, 0.0])))
+    return simulate_sampled(controller, vessel, [0.0, 0.0, psi0], [0.0, 0.0, 0.0],
+                            actuators=Actuators(limit=[surge_limit, math.inf, yaw_limit]),
+                            options=LoopOptions(t_final=t_final))
+
+
+def _settling_time(t, x, target, tol):
+    """The last time ``|x - target| > tol`` (0 if never)."""
+    bad = np.nonzero(np.abs(x - target) > tol)[0]
+    return float(t[bad[-1]]) if bad.size else 0.0
+
+
+@pytest.fixture(scope="module")
+def surge_runs(vessel):
+    """Surge force limited to 1.05 D11 U_d: the start from rest saturates for about 17 s."""
+    limit = 1.05 * vessel.D[0, 0] * SPEED
+    box = SurgeYawBudget.box([-limit, -1e12], [limit, 1e12])
+    return {name: _saturated(vessel, budget, surge_limit=lim, yaw_limit=math.inf, psi0=0.0,
+                             t_final=200.0)
+            for name, budget, lim in [("windup", None, limit), ("anti-windup", box, limit),
+                                      ("unlimited", None, math.inf)]}
+
+
+def test_surge_integral_stays_bounded_and_the_speed_recovers_sooner(vessel, surge_runs):
+    peak = {k: np.max(np.abs(r.signals["speed_integral"])) for k, r in surge_runs.items()}
+    # The force limit makes the speed lag, and without anti-windup the integral of the speed
+    # error keeps growing: above the peak of the loop with no limit at all (its linear
+    # transient).  With conditional integration it stays below that peak.
+    assert peak["windup"] > peak["unlimited"] > peak["anti-windup"]
+    settle = {k: _settling_time(r.t, r.nu[:, 0], SPEED, 0.01 * SPEED)
+              for k, r in surge_runs.items()}
+    # Recovery: the wound-up integral holds the speed above 1.01 U_d, at the top speed the
+    # limit allows (1.05 U_d), until it unwinds; the clamped one settles in less than half.
+    assert settle["anti-windup"] < 0.5 * settle["windup"]
+    overshoot = {k: np.max(r.nu[:, 0]) - SPEED for k, r in surge_runs.items()}
+    assert overshoot["anti-windup"] < 0.7 * overshoot["windup"]
+    # The command never leaves the budget with anti-windup; without, it does.
+    limit = 1.05 * vessel.D[0, 0] * SPEED
+    assert np.max(surge_runs["anti-windup"].tau_command[:, 0]) <= limit + 1e-6
+    assert np.max(surge_runs["windup"].tau_command[:, 0]) > limit
+
+
+@pytest.fixture(scope="module")
+def heading_runs(vessel):
+    """Starting 90 degrees off the leg with the yaw moment limited to 4e5 N m (the autopilot
+    asks for 5e6 N m)."""
+    box = SurgeYawBudget.box([-1e12, -4e5], [1e12, 4e5])
+    return {name: _saturated(vessel, budget, surge_limit=math.inf, yaw_limit=4e5,
+                             psi0=math.pi / 2, t_final=250.0)
+            for name, budget in [("windup", None), ("anti-windup", box)]}
+
+
+def test_heading_integral_stays_bounded_and_the_turn_does_not_overshoot_the_leg(heading_runs):
+    peak = {k: np.max(np.abs(r.signals["heading_integral"])) for k, r in heading_runs.items()}
+    assert peak["anti-windup"] < 0.2 * peak["windup"]
+    # It sets off east (+y) and turns back onto the leg; the wound-up heading integral carries
+    # it far across to the west side, the clamped one barely.
+    far_side = {k: -np.min(r.eta[:, 1]) for k, r in heading_runs.items()}
+    assert far_side["windup"] > 50.0
+    assert far_side["anti-windup"] < 0.15 * far_side["windup"]
+    assert np.max(np.abs(heading_runs["anti-windup"].tau_command[:, 2])) <= 4e5
+
+
+@pytest.mark.parametrize("kind", ["los", "ilos", "alos", "ilos-saturated"])
 def test_compiled_form_matches_the_readable_block(vessel, kind):
-    """The compiled loop runs PathFollowing's compiled form (sim/compiled/blocks/los.py)."""
+    """The compiled loop runs PathFollowing's compiled form (sim/compiled/blocks/los.py);
+    "ilos-saturated": a yaw and surge budget that binds in the turns and an ILOS integral
+    held at its bound, so the saturation, the clamping and the projection all run."""
     from shiptrack.sim.compiled.sampled import simulate_sampled_compiled
 
-    law = LineOfSight(kind, lookahead=40.0, kappa=0.4, gamma=0.0004)
+    saturated = kind == "ilos-saturated"
+    law = LineOfSight(kind.split("-")[0], lookahead=40.0, kappa=0.4, gamma=0.0004,
+                      max_crab=0.02 if saturated else math.pi / 4)
+    budget = SurgeYawBudget.box([-8e4, -2e6], [8e4, 2e6]) if saturated else None
     controller = PathFollowing(
         [[0.0, 0.0], [400.0, 0.0], [400.0, 300.0], [0.0, 300.0]], SPEED, law, vessel.M,
         vessel.D, period=0.5, radius=30.0, heading_bandwidth=0.2, speed_bandwidth=0.1,
-        reference=Line(np.zeros(3), np.array([SPEED, 0.0, 0.0])))
+        reference=Line(np.zeros(3), np.array([SPEED, 0.0, 0.0])), budget=budget)
     env = Environment(current=ConstantCurrent(speed=0.4, direction=math.pi / 3))
     args = (controller, vessel, [0.0, 30.0, 0.0], [SPEED, 0.0, 0.0])
     kw = {"environment": env, "options": LoopOptions(t_final=400.0, rtol=1e-8, atol=1e-8)}
@@ -126,3 +203,9 @@ def test_compiled_form_matches_the_readable_block(vessel, kind):
     assert np.max(np.abs(readable.signals["leg"] - compiled.signals["leg"])) == 0
     assert readable.signals["cross_track_error"] == pytest.approx(
         compiled.signals["cross_track_error"], abs=1e-6)
+    for name in ("heading_integral", "speed_integral", "guidance_state"):
+        assert readable.signals[name] == pytest.approx(compiled.signals[name], abs=1e-6), name
+    if saturated:   # what the case is for
+        assert np.max(np.abs(readable.tau_command[:, 2])) == pytest.approx(2e6)
+        assert np.max(np.abs(readable.signals["guidance_state"])) == pytest.approx(
+            law.integral_bound)

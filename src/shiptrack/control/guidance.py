@@ -34,6 +34,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
+from shiptrack.model.dynamics import wrap_angle
+
 __all__ = ["LineOfSight", "heading_filter_rate", "leg_errors", "next_leg",
            "steady_cross_track_offset"]
 
@@ -123,7 +125,13 @@ class LineOfSight:
     * ``"ilos"``, integral LOS (Borhaug, Pavlov and Pettersen 2008; Fossen 2021
       Sec. 12.4.3): ``psi_d = pi_p - atan((y_e + kappa y_int) / Delta)`` with
       ``y_int' = Delta y_e / (Delta^2 + (y_e + kappa y_int)^2)``; ``z = y_int``
-      (m s).  The integral removes the offset.
+      (m s).  The integral removes the offset.  The law's own form slows the
+      integration as ``y_e + kappa y_int`` grows, but does not bound it (under a
+      persistent ``y_e`` it grows as ``t^(1/3)``), so the integral is projected
+      onto ``|y_int| <= integral_bound = Delta tan(max_crab) / kappa`` after
+      each step: the crab angle it compensates in steady state,
+      ``atan(kappa y_int / Delta)``, stays within ``max_crab``.  Inside the
+      bound the law is Borhaug's unchanged.
     * ``"alos"``, adaptive LOS (Fossen 2023; the law of MSS ``ALOSpsi.m``):
       ``psi_d = pi_p - beta_hat - atan(y_e / Delta)`` with
       ``beta_hat' = gamma Delta / sqrt(Delta^2 + y_e^2) y_e``; ``z = beta_hat``
@@ -138,12 +146,16 @@ class LineOfSight:
         ILOS integral gain (> 0, dimensionless).
     gamma : float
         ALOS adaptation gain (> 0, 1/(m s)).
+    max_crab : float
+        Largest crab angle the ILOS integral compensates, rad, in ``(0, pi/2)``
+        (default pi/4): sets :attr:`integral_bound`.
     """
 
     kind: Kind = "los"
     lookahead: float = 10.0
     kappa: float = 0.1
     gamma: float = 0.0006
+    max_crab: float = math.pi / 4
 
     def __post_init__(self) -> None:
         if self.kind not in ("los", "ilos", "alos"):
@@ -153,6 +165,18 @@ class LineOfSight:
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {getattr(self, name)!r}")
             object.__setattr__(self, name, value)
+        crab = float(self.max_crab)
+        if not 0.0 < crab < math.pi / 2:
+            raise ValueError(f"max_crab must be an angle in (0, pi/2) rad, got {self.max_crab!r}")
+        object.__setattr__(self, "max_crab", crab)
+
+    @property
+    def integral_bound(self) -> float:
+        """The bound of ``|z|``: ``Delta tan(max_crab) / kappa`` (m s) for ILOS, ``inf``
+        for plain and adaptive LOS (the caller clips ``z`` to ``[-bound, bound]``)."""
+        if self.kind == "ilos":
+            return self.lookahead * math.tan(self.max_crab) / self.kappa
+        return math.inf
 
     def heading(self, pi_p: float, cross: float, z: float) -> float:
         """The desired heading ``psi_d`` (rad, not wrapped) for the cross-track error ``cross``."""
@@ -203,5 +227,5 @@ def heading_filter_rate(psi_f: float, psi_d: float, r_d: float, gain: float) -> 
     ``r_d`` the guidance law's own heading rate (feed-forward; 0 when not
     known) and ``K_f`` (1/s, > 0) its bandwidth.
     """
-    error = (psi_d - psi_f + math.pi) % (2.0 * math.pi) - math.pi
+    error = float(wrap_angle(psi_d - psi_f))
     return float(r_d) + float(gain) * error

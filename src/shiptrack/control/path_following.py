@@ -19,10 +19,19 @@ fixed propellers): it commands only surge force and yaw moment,
    ``tau_u = D_11 U_d - K_pu (u - U_d) - K_iu int (u - U_d)`` with
    ``K_pu = max(2 w_u M_11 - D_11, 0)``, ``K_iu = M_11 w_u^2``.
 
+With a ``budget`` (:class:`~shiptrack.control.windup.SurgeYawBudget`, the
+attainable ``(tau_u, tau_r)`` of the vessel's thrusters) the command is
+saturated to it, the yaw moment first, and both integrals are integrated
+conditionally (clamping, Astrom and Hagglund 2006, ch. 3): a tick whose error
+would drive a saturated demand further past its limit is not integrated
+(:func:`~shiptrack.control.windup.clamped_integral`).  Without one the command
+and the integrals are as above, unlimited.
+
 The guidance state (the active leg, the LOS integral or crab estimate, the
 filtered heading and the two integrals) is explicit, in :class:`PathState`, and
 advanced by explicit Euler over the period, as in
-:class:`shiptrack.control.baselines.SampledFullState`.
+:class:`shiptrack.control.baselines.SampledFullState`; the ILOS integral is then
+projected onto its bound (:attr:`~shiptrack.control.guidance.LineOfSight.integral_bound`).
 """
 
 from __future__ import annotations
@@ -35,15 +44,12 @@ import numpy as np
 
 from shiptrack.blocks import Estimate, StepReport
 from shiptrack.control.guidance import LineOfSight, heading_filter_rate, leg_errors, next_leg
+from shiptrack.control.windup import SurgeYawBudget, clamped_integral
+from shiptrack.model.dynamics import wrap_angle
 
 __all__ = ["PathFollowing", "PathState"]
 
 Array = np.ndarray
-
-
-def _ssa(angle: float) -> float:
-    """Smallest signed angle, ``[-pi, pi)``."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @dataclass(frozen=True)
@@ -95,6 +101,10 @@ class PathFollowing:
         waypoints); path following itself has no time reference.
     actuator_model : object, optional
         The controller's copy of the thrusters, as for the other baselines.
+    budget : SurgeYawBudget, optional
+        The attainable ``(tau_u, tau_r)`` (e.g.
+        ``SurgeYawBudget.from_layout(layout)``): saturation of the command and
+        anti-windup of both integrals (module docstring).  ``None``: neither.
     """
 
     waypoints: Any
@@ -110,6 +120,7 @@ class PathFollowing:
     damping: float = 1.0
     reference: Any = None
     actuator_model: Any = None
+    budget: SurgeYawBudget | None = None
 
     inputs = "state"
 
@@ -137,6 +148,9 @@ class PathFollowing:
             object.__setattr__(self, name, value)
         if not isinstance(self.guidance, LineOfSight):
             raise TypeError(f"guidance must be a LineOfSight, got {type(self.guidance).__name__}")
+        if self.budget is not None and not isinstance(self.budget, SurgeYawBudget):
+            raise TypeError(f"budget must be a SurgeYawBudget or None, got "
+                            f"{type(self.budget).__name__}")
 
     @property
     def rate(self) -> float:
@@ -179,7 +193,7 @@ class PathFollowing:
         psi_d = self.guidance.heading(pi_p, cross, z)
         psi_f = eta[2] if math.isnan(state.psi_f) else state.psi_f
         r_d = heading_filter_rate(psi_f, psi_d, 0.0, self.filter_gain)
-        e_psi = _ssa(eta[2] - psi_f)
+        e_psi = float(wrap_angle(eta[2] - psi_f))
         kp, kd, ki = self.heading_gains
         m33, d33 = self.M[2, 2], self.D[2, 2]
         # r_d' of the filter, psi_d held over the tick: d/dt K_f ssa(psi_d - psi_f) = -K_f r_d.
@@ -189,21 +203,29 @@ class PathFollowing:
         kpu, kiu = self.speed_gains
         e_u = nu[0] - u_d
         tau_u = self.D[0, 0] * u_d - kpu * e_u - kiu * state.int_u
-        command = np.array([tau_u, 0.0, tau_r])
-        if not np.all(np.isfinite(command)):
+        if not (math.isfinite(tau_u) and math.isfinite(tau_r)):
             return np.zeros(3), replace(state, status="diverged",
                                         message=f"non-finite command at t = {t:.6g} s")
+        if self.budget is None:
+            int_psi, int_u = state.int_psi + h * e_psi, state.int_u + h * e_u
+        else:  # saturation (yaw first) and conditional integration
+            sat_u, sat_r = self.budget.saturate(tau_u, tau_r)
+            int_psi = clamped_integral(state.int_psi, h * e_psi, tau_r - sat_r)
+            int_u = clamped_integral(state.int_u, h * e_u, tau_u - sat_u)
+            tau_u, tau_r = sat_u, sat_r
+        bound = self.guidance.integral_bound
+        z_next = min(max(z + h * self.guidance.rate(cross, z), -bound), bound)
         new = PathState(
-            leg=leg, z=z + h * self.guidance.rate(cross, z),
-            psi_f=_ssa(psi_f + h * r_d), int_psi=state.int_psi + h * e_psi,
-            int_u=state.int_u + h * e_u, cross=cross, along=along, done=done)
-        return command, new
+            leg=leg, z=z_next, psi_f=float(wrap_angle(psi_f + h * r_d)), int_psi=int_psi,
+            int_u=int_u, cross=cross, along=along, done=done)
+        return np.array([tau_u, 0.0, tau_r]), new
 
     def report(self, state: PathState) -> StepReport:
         return StepReport(status=state.status, message=state.message, signals={
             "cross_track_error": state.cross, "along_track_error": state.along,
             "leg": float(state.leg), "guidance_state": state.z,
-            "heading_command": state.psi_f})
+            "heading_command": state.psi_f, "heading_integral": state.int_psi,
+            "speed_integral": state.int_u})
 
     def describe(self) -> dict[str, Any]:
         kp, kd, ki = self.heading_gains
@@ -213,4 +235,5 @@ class PathFollowing:
                 "lookahead": self.guidance.lookahead, "speed": self.speed,
                 "radius": self.radius, "period": self.period, "inputs": self.inputs,
                 "heading_gains": [kp, kd, ki], "speed_gains": [kpu, kiu],
+                "anti_windup": self.budget is not None,
                 "waypoints": self.waypoints.tolist()}

@@ -34,6 +34,7 @@ from shiptrack.control.observers import (
 )
 from shiptrack.control.path_following import PathFollowing
 from shiptrack.control.sampled import SampledController
+from shiptrack.control.windup import SurgeYawBudget
 from shiptrack.io import plugin_blocks
 from shiptrack.io.schema import KEYS, ScenarioError
 from shiptrack.model.model_error import random_plant, scale_plant
@@ -549,24 +550,43 @@ def _los_choice(cfg: dict[str, Any], given: set[str], record: VesselRecord | Non
     omega_b = np.zeros(3)
     if cfg["observer.type"] != "none":  # the observer's default bandwidth follows PD's rule
         omega_b = bandwidth(cfg, record, nominal)
-    return los_controller(cfg, nominal, reference), omega_b, float(cfg["controller.k2"])
+    layout = None if record is None else record.layout
+    return (los_controller(cfg, nominal, reference, layout=layout), omega_b,
+            float(cfg["controller.k2"]))
 
 
-def los_controller(cfg: dict[str, Any], nominal: Vessel, reference: Reference
-                   ) -> PathFollowing:
+def los_budget(cfg: dict[str, Any], layout: ThrusterLayout | None) -> SurgeYawBudget | None:
+    """The surge-yaw budget LOS saturates to (``guidance.anti_windup``): the layout's
+    (:meth:`~shiptrack.control.windup.SurgeYawBudget.from_layout`), else the box of
+    finite per-axis ``actuators.limit`` on surge and yaw, else none."""
+    if not cfg["guidance.anti_windup"]:
+        return None
+    if layout is not None:
+        return SurgeYawBudget.from_layout(layout)
+    limit = np.broadcast_to(np.asarray(cfg["actuators.limit"], dtype=float), 3)[[0, 2]]
+    if np.all(np.isfinite(limit)):
+        return SurgeYawBudget.box(-limit, limit)
+    return None
+
+
+def los_controller(cfg: dict[str, Any], nominal: Vessel, reference: Reference, *,
+                   layout: ThrusterLayout | None = None) -> PathFollowing:
     """The :class:`~shiptrack.control.path_following.PathFollowing` block of the
     ``guidance.*`` keys on the ``[mission]``'s waypoints and speed, tuned on the
-    nominal ``M`` and ``D`` at ``controller.rate``; it records the loop's error
-    against ``reference`` (the mission's time-parameterised path)."""
+    nominal ``M`` and ``D`` at ``controller.rate``, saturating to the budget of
+    :func:`los_budget`; it records the loop's error against ``reference`` (the
+    mission's time-parameterised path)."""
     try:
         law = LineOfSight(cfg["guidance.law"], lookahead=cfg["guidance.lookahead"],
-                          kappa=cfg["guidance.kappa"], gamma=cfg["guidance.gamma"])
+                          kappa=cfg["guidance.kappa"], gamma=cfg["guidance.gamma"],
+                          max_crab=cfg["guidance.max_crab"])
         return PathFollowing(
             [p[:2] for p in cfg["mission.waypoints"]], cfg["mission.speed"], law,
             nominal.M, nominal.D, 1.0 / cfg["controller.rate"],
             radius=cfg["guidance.radius"], heading_bandwidth=cfg["guidance.heading_bandwidth"],
             speed_bandwidth=cfg["guidance.speed_bandwidth"],
-            filter_gain=cfg["guidance.filter_gain"], reference=reference)
+            filter_gain=cfg["guidance.filter_gain"], reference=reference,
+            budget=los_budget(cfg, layout))
     except ValueError as exc:
         raise ScenarioError("guidance", str(exc)) from None
 

@@ -499,6 +499,13 @@ KEYS: dict[str, Key] = {
         _s("guidance.filter_gain", "float", 0.5, "1/s",
            "Gain K_f of the heading-command filter that smooths the step at each switch.",
            low=0.0, strict=True, high=100.0),
+        _s("guidance.anti_windup", "bool", True, "",
+           "Saturate the LOS command to the thrusters' surge-yaw budget (yaw first) and "
+           "integrate the heading and surge integrals conditionally (no windup in "
+           "saturation); false: unlimited command and integrals (docs/missions.md)."),
+        _s("guidance.max_crab", "float", 0.7853981633974483, "rad",
+           "Largest crab angle the ILOS integral compensates: abs(y_int) <= lookahead "
+           "tan(max_crab) / kappa (below pi/2).", low=0.0, strict=True, high=1.57),
         _s("nmpc.horizon", "int", 40, "periods",
            'Prediction horizon N of controller.type = "nmpc", in controller periods.',
            low=2, high=400),
