@@ -6,8 +6,8 @@ scenario twice, ``guidance.law = "los"`` and ``"alos"``, and measures the
 cross-track error of each leg from the recorded track, independently of the
 controller's own errors: for leg ``k`` from waypoint ``k`` to ``k + 1``, the
 samples whose along-track distance is in ``[SKIP, L_k - END]`` (past the turn
-onto the leg, before the switch) give ``y_e`` by the geometry of Fossen (2021)
-Sec. 12.4.1, written out here.  Prints per direction the two RMS values and
+onto the leg, before the switch), on the first pass only, give ``y_e`` by the
+geometry of Fossen (2021) Sec. 12.4.1, written out here.  Prints per direction the two RMS values and
 their ratio, then the median ratio, the fraction of directions where ALOS's RMS
 is below plain LOS's, the worst ratio and ALOS's steady mean |y_e| (legs past
 ``STEADY`` m).
@@ -39,14 +39,24 @@ STEADY = 150.0  # m past the start: the steady part of a leg for the mean |y_e|
 
 def cross_track(x: np.ndarray, y: np.ndarray, waypoints: np.ndarray, skip: float
                 ) -> np.ndarray:
-    """``y_e`` of every sample inside a leg's window ``[skip, L - END]``, all legs."""
+    """``y_e`` of every sample inside a leg's window ``[skip, L - END]``, all legs.
+
+    Only the first pass of each leg: the samples (in time order) before the vessel
+    first goes past the window's end, so that a vessel drifting back over a leg
+    with the current after the course is done (LOS stops it at the last waypoint,
+    and the run may go on to ``simulation.t_final``) is not counted.
+    """
     out = []
     for (x0, y0), (x1, y1) in zip(waypoints[:-1], waypoints[1:], strict=True):
         length = math.hypot(x1 - x0, y1 - y0)
         c, s = (x1 - x0) / length, (y1 - y0) / length
         along = c * (x - x0) + s * (y - y0)
         cross = -s * (x - x0) + c * (y - y0)
-        inside = (along >= skip) & (along <= length - END) & (np.abs(cross) < 30.0)
+        near = np.abs(cross) < 30.0
+        inside = (along >= skip) & (along <= length - END) & near
+        past = np.nonzero((along > length - END) & near)[0]
+        if past.size:
+            inside[past[0]:] = False
         out.append(cross[inside])
     return np.concatenate(out)
 

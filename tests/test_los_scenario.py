@@ -35,7 +35,10 @@ def test_otter_waypoints_builds_alos_path_following_on_the_nominal_model():
     assert ctrl.guidance.kind == "alos" and ctrl.guidance.gamma == 0.005
     assert ctrl.period == pytest.approx(0.1)  # controller.rate = 10 Hz
     np.testing.assert_array_equal(ctrl.waypoints, [[0, 0], [300, 0], [300, 300], [50, 500]])
-    assert ctrl.speed == 1.5
+    assert ctrl.speed == 2.0   # 1.5 m/s before the anti-windup (docs/missions.md)
+    assert ctrl.budget is not None    # the propellers' surge-yaw budget (guidance.anti_windup)
+    assert ctrl.budget.yaw == pytest.approx((-0.395 * (119.68 + 66.71), 0.395 * (119.68 + 66.71)),
+                                            abs=0.01)
     # the autopilot's pole placement on the nominal yaw axis: K_p = M33 w^2, w = 2.5 rad/s
     m33 = sc.vessel.M[2, 2]
     assert ctrl.heading_gains[0] == pytest.approx(m33 * 2.5**2)
@@ -49,9 +52,9 @@ def test_otter_waypoints_runs_with_no_sway_force(short_run):
     assert np.all(df["tau_cmd_v"] == 0.0)     # the law commands no sway force
     # two fixed propellers, columns [1, 0, -l_y]: the allocated force has no sway either
     assert np.max(np.abs(df["tau_v"])) < 1e-9
-    # on the first leg (north, 300 m) at about 1.5 m/s through the water plus the current's
-    # north component 0.3 cos 30 deg = 0.26 m/s; it starts at rest, so short of 40 s x 1.76
-    assert 45.0 < df["x"].iloc[-1] < 40 * 1.76
+    # on the first leg (north, 300 m) at about 2 m/s through the water plus the current's
+    # north component 0.3 cos 30 deg = 0.26 m/s; it starts at rest, so short of 40 s x 2.26
+    assert 60.0 < df["x"].iloc[-1] < 40 * 2.26
     assert np.max(np.abs(df["y"])) < 3.0
 
 
