@@ -7,8 +7,8 @@ cross-track error of each leg from the recorded track, independently of the
 controller's own errors: for leg ``k`` from waypoint ``k`` to ``k + 1``, the
 samples whose along-track distance is in ``[SKIP, L_k - END]`` (past the turn
 onto the leg, before the switch), on the first pass only, give ``y_e`` by the
-geometry of Fossen (2021) Sec. 12.4.1, written out here.  Prints per direction the two RMS values and
-their ratio, then the median ratio, the fraction of directions where ALOS's RMS
+geometry of Fossen (2021) Sec. 12.4.1, written out here.  Prints per direction the
+two RMS values and their ratio, then the median ratio, the fraction of directions where ALOS's RMS
 is below plain LOS's, the worst ratio and ALOS's steady mean |y_e| (legs past
 ``STEADY`` m).
 
