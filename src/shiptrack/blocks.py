@@ -156,10 +156,17 @@ class Estimate:
         ``[x, y, psi]``, m, m, rad (earth frame).
     nu : array_like (3,)
         ``[u, v, r]``, m/s, m/s, rad/s (body frame).
+    b : array_like (3,) or None
+        The observer's estimate of the slowly varying earth-frame bias force ``b``
+        of Fossen's control plant model, ``M nu' + C(nu) nu + D nu = tau + R^T(psi) b``
+        (N, N, N m; Fossen 2021, ch. 13; Fossen and Strand 1999): what a
+        full-state law with ``bias_feedforward`` cancels.  None (the default) for
+        an observer without a bias state and for the true state.
     """
 
     eta: ArrayLike
     nu: ArrayLike
+    b: ArrayLike | None = None
 
 
 @dataclass(frozen=True)
@@ -504,6 +511,10 @@ class CompiledForm:
     counters : mapping of str to int, optional
         ``{name: index}`` of counters in the final state, for ``result.stats``
         (an observer's as ``observer.NAME``).
+    bias : int, optional
+        An observer's: index in its state of its bias estimate ``b_hat`` (3
+        numbers, the earth-frame force of ``Estimate.b``), which the loop feeds
+        forward for a controller with ``bias_feedforward``; default none.
     """
 
     function: Callable[..., None]
@@ -513,6 +524,7 @@ class CompiledForm:
     status: int | None = None
     signals: Mapping[str, tuple[int, int]] = field(default_factory=dict)
     counters: Mapping[str, int] = field(default_factory=dict)
+    bias: int | None = None
 
 
 def check_controller(obj: Any, *, trials: int = 20, seed: int = 0) -> list[str]:

@@ -43,6 +43,7 @@ __all__ = [
     "Backstepping",
     "SampledFullState",
     "skew_yaw",
+    "bias_feedforward",
     "LAWS",
 ]
 
@@ -83,6 +84,28 @@ def _computed_torque(vessel: Vessel, eta: Array, nu: Array, a: Array) -> Array:
     R = rotation(eta[2])
     nu_dot = R.T @ a - skew_yaw(nu[2]) @ nu
     return vessel.M @ nu_dot + coriolis(vessel.M, nu) @ nu + vessel.D @ nu
+
+
+def bias_feedforward(psi: float, b: ArrayLike | None) -> Array:
+    """``R(psi)^T b``: the body-frame force of the earth-frame bias ``b`` (N, N, N m).
+
+    The term a DP law subtracts to cancel the bias of the control plant model
+    ``M nu' + C nu + D nu = tau + R^T(psi) b`` (Fossen 2021, ch. 13; Loria, Fossen
+    and Panteley 2000).  ``psi`` is the estimated heading, rad.
+
+    Raises
+    ------
+    ValueError
+        When ``b`` is None (the estimate has no bias: an observer without a bias
+        state, or the true state) or not 3 finite numbers.
+    """
+    if b is None:
+        raise ValueError("bias_feedforward needs an estimate with a bias b: an observer with a "
+                         'bias state (observer.type = "passive" or "ekf")')
+    b = np.asarray(b, dtype=float).reshape(-1)
+    if b.shape != (3,):
+        raise ValueError(f"the bias estimate b must be 3 numbers, got shape {b.shape}")
+    return rotation(psi).T @ b
 
 
 @dataclass(frozen=True, eq=False)
@@ -368,6 +391,19 @@ class SampledFullState:
     (:func:`shiptrack.sim.sampled_loop.simulate_sampled`).  Never the plant's
     true applied force: that would be an oracle.
 
+    With ``bias_feedforward`` the block adds the observer's bias estimate, fed
+    forward: ``tau_n = law.command(...) - R(psi_hat)^T b_hat``, where ``b_hat``
+    (``Estimate.b``) is the slowly varying earth-frame force of the observer's
+    model ``M nu' + C nu + D nu = tau + R^T b`` (the passive observer and the
+    EKF estimate it).  This is the DP law of Loria, Fossen and Panteley (2000,
+    "A separation principle for dynamic positioning of ships", IEEE TCST 8(2),
+    332-343) and Fossen (2021, ch. 12-13), ``tau = -K_p e - K_d nu_e - R^T b_hat``
+    with the model feed-forward of the law: on the model, with ``b_hat = b``, the
+    bias cancels and the error obeys the law's own bias-free closed loop, so a
+    PD needs no integral against a mean current and wind.  PID is refused: its
+    back-calculation anti-windup (``PIDFeedForward.rate``) sees the law's
+    command, not the fed-forward sum, and its integral already estimates the bias.
+
     Parameters
     ----------
     law : PDFeedForward, PIDFeedForward or Backstepping
@@ -377,11 +413,16 @@ class SampledFullState:
     actuator_model : Actuators, optional
         The controller's copy of the thrusters (``None``: the observer gets the
         command).
+    bias_feedforward : bool
+        Subtract ``R(psi_hat)^T b_hat`` of the estimate (default False).  The
+        estimate must carry ``b`` (an observer with a bias state); a step with
+        ``Estimate.b = None`` raises ``ValueError``.
     """
 
     law: Any
     period: float
     actuator_model: Any = None
+    bias_feedforward: bool = False
 
     inputs = "state"
 
@@ -390,6 +431,11 @@ class SampledFullState:
         if not (math.isfinite(h) and h > 0):
             raise ValueError(f"period must be a finite time > 0 s, got {self.period!r}")
         object.__setattr__(self, "period", h)
+        object.__setattr__(self, "bias_feedforward", bool(self.bias_feedforward))
+        if self.bias_feedforward and getattr(self.law, "name", "") == "pid":
+            raise ValueError("bias_feedforward is for the PD and backstepping laws: PID's "
+                             "integral already estimates the bias, and its anti-windup sees "
+                             "the law's command without the feed-forward")
 
     @property
     def reference(self) -> Any:
@@ -409,6 +455,8 @@ class SampledFullState:
             return np.zeros(3), _Held(state.z, "diverged",
                                       f"non-finite state estimate at t = {t:.6g} s")
         command = np.asarray(self.law.command(t, eta, nu, state.z), dtype=float)
+        if self.bias_feedforward:
+            command = command - bias_feedforward(eta[2], y.b)
         z = state.z + self.period * np.asarray(self.law.rate(t, eta, nu, state.z), dtype=float)
         if not np.all(np.isfinite(command)):
             return np.zeros(3), _Held(state.z, "diverged",
@@ -422,6 +470,8 @@ class SampledFullState:
     def describe(self) -> dict[str, Any]:
         about = dict(self.law.describe())
         about["period"] = self.period
+        if self.bias_feedforward:
+            about["bias_feedforward"] = "R(psi_hat)^T b_hat of the observer"
         if self.actuator_model is not None:
             about["observer_force"] = "expected (controller-side actuator model)"
         about["inputs"] = self.inputs

@@ -509,7 +509,7 @@ class PassiveObserver:
         if not state.started:
             x = np.zeros(15)
             x[6:9] = np.where(have, y, 0.0)
-            return (Estimate(eta=x[6:9].copy(), nu=x[12:15].copy()),
+            return (Estimate(eta=x[6:9].copy(), nu=x[12:15].copy(), b=x[9:12].copy()),
                     PassiveState(x, True, missing, y))
         if have[2] and np.isfinite(state.y[2]):
             y[2] = state.y[2] + wrap_angle(y[2] - state.y[2])  # unwrapped against the last
@@ -529,7 +529,7 @@ class PassiveObserver:
             k3 = f(x + 0.5 * dt * k2, a + 0.5 / N_SUB)
             k4 = f(x + dt * k3, a + 1.0 / N_SUB)
             x = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        return (Estimate(eta=x[6:9].copy(), nu=x[12:15].copy()),
+        return (Estimate(eta=x[6:9].copy(), nu=x[12:15].copy(), b=x[9:12].copy()),
                 PassiveState(x, True, state.n_predicted + missing, y))
 
     def report(self, state: PassiveState) -> StepReport:
@@ -782,7 +782,7 @@ class ExtendedKalmanFilter:
             x, P = self.predict(state.x, state.P, np.asarray(command, dtype=float))
             x, P = self.correct(x, P, y, have)
         new = EkfState(x, P, True, state.n_predicted + missing)
-        return Estimate(eta=x[:3].copy(), nu=x[3:6].copy()), new
+        return Estimate(eta=x[:3].copy(), nu=x[3:6].copy(), b=x[6:9].copy()), new
 
     def report(self, state: EkfState) -> StepReport:
         return _report(state.x[:3], state.x[3:6], {"n_predicted": state.n_predicted})

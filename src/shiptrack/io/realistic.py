@@ -271,7 +271,8 @@ def sampled_setup(
             observer = observer_block(cfg, omega_b, nominal, period, reference)
         elif law is not None:
             # the controller's own copy of the thrusters (the observer's expected force)
-            ctrl = SampledFullState(law, period, actuator_model=_actuators(cfg))
+            ctrl = SampledFullState(law, period, actuator_model=_actuators(cfg),
+                                    bias_feedforward=cfg["controller.bias_feedforward"])
             observer = observer_block(cfg, omega_b, nominal, period, reference)
         else:
             ctrl = SampledController(
@@ -486,6 +487,8 @@ def controller_choice(cfg: dict[str, Any], given: set[str], record: VesselRecord
             raise ScenarioError("observer.type", "observers run in the sampled-data loop; set "
                                 'simulation.loop = "sampled" (the continuous loop feeds a '
                                 "baseline the true state)")
+    if cfg["controller.bias_feedforward"]:
+        _check_bias_feedforward(cfg)
     if kind != "atan" and loop == "continuous" and cfg["simulation.engine"] == "fast":
         raise ScenarioError("simulation.engine", f'controller.type = "{kind}" runs on the '
                             'readable continuous loop only; use "auto" or "reference"')
@@ -504,6 +507,27 @@ def controller_choice(cfg: dict[str, Any], given: set[str], record: VesselRecord
     if kind == "nmpc":
         return nmpc_controller(cfg, nominal, reference), omega_b, k2
     return full_state_law(cfg, omega_b, nominal, reference), omega_b, k2
+
+
+#: The laws ``controller.bias_feedforward`` adds the observer's bias estimate to, and the
+#: observers that estimate one (``Estimate.b``).
+BIAS_FEEDFORWARD_LAWS = ("pd", "backstepping")
+BIAS_OBSERVERS = ("passive", "ekf")
+
+
+def _check_bias_feedforward(cfg: dict[str, Any]) -> None:
+    """Refuse ``controller.bias_feedforward`` without a law and an observer it works with."""
+    kind, obs = cfg["controller.type"], cfg["observer.type"]
+    if kind not in BIAS_FEEDFORWARD_LAWS:
+        why = (" (PID's integral already estimates the bias)" if kind == "pid" else "")
+        raise ScenarioError("controller.bias_feedforward", f'controller.type = "{kind}" takes '
+                            f"no bias feed-forward{why}; it is for "
+                            f'{" and ".join(repr(k) for k in BIAS_FEEDFORWARD_LAWS)}, or set it '
+                            "false")
+    if obs not in BIAS_OBSERVERS:
+        raise ScenarioError("controller.bias_feedforward", f'observer.type = "{obs}" estimates '
+                            "no bias; the feed-forward needs "
+                            f'{" or ".join(repr(k) for k in BIAS_OBSERVERS)} (docs/missions.md)')
 
 
 def _plugin_choice(cfg: dict[str, Any], record: VesselRecord | None, nominal: Vessel,

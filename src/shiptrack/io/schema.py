@@ -525,6 +525,10 @@ KEYS: dict[str, Key] = {
            "std sigma and a tenth of the thrusters' authority a, between 1 and 5 times "
            "controller.bandwidth; 5 times it with noise-free sensors).",
            low=0.0, high=1000.0),
+        _s("controller.bias_feedforward", "bool", False, "",
+           'Add the observer\'s bias estimate, tau = law - R(psi_hat)^T b_hat (Loria, Fossen '
+           'and Panteley 2000): for controller.type = "pd" or "backstepping" fed by '
+           'observer.type = "passive" or "ekf" (docs/missions.md, dp-box).'),
         _s("observer.wave_filter", "bool", None, "",
            'Wave filter of observer.type = "passive", tuned to 2 pi / waves.tp; unset: on '
            "for the passive observer when waves.hs > 0, off otherwise."),

@@ -145,28 +145,34 @@ _LOS_WHY = ("LOS path following is a sampled-data controller block (guidance, he
 
 
 def _baseline(law: str, observer: str | None, what: str) -> ControllerSpec:
-    over: dict[str, Any] = {"controller.type": law, "controller.tuning": "bandwidth"}
+    over: dict[str, Any] = {"controller.type": law, "controller.tuning": "bandwidth",
+                            "observer.type": "none" if observer is None else observer}
     name = f"{law}-fullstate"
     if observer is not None:
-        over["observer.type"] = observer
         name = f"{'highgain' if observer == 'high-gain' else observer}-{law}"
         return ControllerSpec(name, over, what, ("sampled",), _OBSERVER_WHY)
     return ControllerSpec(name, over, what)
 
 
+#: What every ``atan-*`` row sets, whatever the scenario's own controller: the paper's law,
+#: which takes no observer (on a scenario whose own law is a baseline, ``dp-box``'s PID on
+#: the passive observer, a row that only overrode keys would run that baseline).
+_ATAN = {"controller.type": "atan", "observer.type": "none"}
+
+
 #: Every controller name, in the order ``shiptrack controllers`` lists them.
 CONTROLLERS: dict[str, ControllerSpec] = {c.name: c for c in (
     ControllerSpec(
-        "atan-output", {},
+        "atan-output", dict(_ATAN),
         "the paper's atan law as the scenario sets it (controller.k2; output feedback: "
         "position and heading only)"),
     ControllerSpec(
-        "atan-fullstate", {"controller.feedback": "full-state"},
+        "atan-fullstate", {**_ATAN, "controller.feedback": "full-state"},
         "the atan law with filter (12) fed the true velocity (continuous loop only)",
         ("continuous",),
         "the sampled-data loop is output feedback only (controller.feedback)"),
     ControllerSpec(
-        "atan-tuned", {"controller.tuning": "bandwidth"},
+        "atan-tuned", {**_ATAN, "controller.tuning": "bandwidth"},
         "the atan law with k2 from controller.bandwidth by the common tuning rule "
         "(docs/baselines.md), output feedback"),
     _baseline("pd", None, "PD with computed-torque feed-forward on the true state, gains from "
@@ -183,7 +189,7 @@ CONTROLLERS: dict[str, ControllerSpec] = {c.name: c for c in (
     _baseline("pd", "high-gain", "PD fed by a dirty-derivative (high-gain) observer: the "
               "naive reference"),
     ControllerSpec(
-        "nmpc-fullstate", {"controller.type": "nmpc"},
+        "nmpc-fullstate", {"controller.type": "nmpc", "observer.type": "none"},
         "nonlinear MPC on the true state (CasADi: multiple shooting, SQP; the nmpc.* keys; "
         "the thrusters' limits, rate limits and lag as constraints; the mpc extra)",
         ("sampled",), _NMPC_WHY),
@@ -192,7 +198,8 @@ CONTROLLERS: dict[str, ControllerSpec] = {c.name: c for c in (
         "nonlinear MPC fed by an extended Kalman filter on [eta, nu] (the mpc extra)",
         ("sampled",), _NMPC_WHY),
     *(ControllerSpec(
-        f"{law}-fullstate", {"controller.type": "los", "guidance.law": law},
+        f"{law}-fullstate", {"controller.type": "los", "guidance.law": law,
+                             "observer.type": "none"},
         f"LOS path following of the [mission], {what} guidance, on the true state (no sway "
         "force: the law for an underactuated vessel; the guidance.* keys, docs/missions.md)",
         ("sampled",), _LOS_WHY)

@@ -164,7 +164,10 @@ def generate(out: Path = Path("docs/comparison.md"), images: Path | None = None,
         "",
         "The controller names are the documented overrides of `shiptrack controllers` "
         "(docs/baselines.md for the laws, observers and the bandwidth tuning rule).  "
-        "`atan-output` is the paper's design as each scenario sets it (its own k2); the "
+        "`atan-output` is the paper's design as each scenario sets it (its own k2).  Every "
+        "`atan-*` row sets `controller.type = \"atan\"` and `observer.type = \"none\"`, and "
+        "every `*-fullstate` row `observer.type = \"none\"`, whatever the scenario's own "
+        "controller and observer; the "
         "baselines take their gains from the common bandwidth rule.  The error and track "
         "figures show each controller's first seed; the Pareto figure (error against "
         "force, after the transient) every ok run.",

@@ -473,8 +473,17 @@ def pack_blocks(p: Array, controller: Any, observer: Any = None) -> dict[str, An
     blk[k.B_SIG:k.B_SIG + len(sig)] = sig
     pair = (cform.function, None if oform is None else oform.function,
             inputs_of(controller) == "state")
+    bias_at = -1  # the observer's b_hat in its state, fed forward by the tick
+    if getattr(controller, "bias_feedforward", False):
+        if oform is None or oform.bias is None:
+            raise TypeError(f"{type(controller).__name__}: bias_feedforward needs an observer "
+                            "whose compiled form has a bias estimate (passive, ekf)")
+        bias_at = int(oform.bias)
+        if not 0 <= bias_at <= oini.size - 3:
+            raise TypeError(f"the observer's compiled form puts its bias at {bias_at}, outside "
+                            f"its state of {oini.size}")
     return dict(cform=cform, oform=oform, cpar=cpar, opar=opar, cini=cini, oini=oini,
-                blk=blk, pair=pair, ptab=ptab)
+                blk=blk, pair=pair, ptab=ptab, bias_at=bias_at)
 
 
 def pack_actuators(p: Array, actuators: Actuators | None) -> None:
@@ -616,7 +625,8 @@ def pack_run(
     pack_actuators(p, actuators)
     thr = pack_thrusters(p, allocator, thrusters)
     blocks["blk"][k.B_NAP], blocks["blk"][k.B_NAS] = thr["apar"].size, thr["aini"].size
-    blocks["pair"] = (*blocks["pair"], None if thr["aform"] is None else thr["aform"].function)
+    blocks["pair"] = (*blocks["pair"], None if thr["aform"] is None else thr["aform"].function,
+                      blocks["bias_at"])
     tables = [blocks["ptab"]]
     if reference is getattr(controller, "reference", None):
         p[k.P_REFR:k.P_REFR + 15] = p[k.P_CREF:k.P_CREF + 15]  # one table for both
@@ -714,9 +724,9 @@ def stack_runs(packs: Sequence[dict[str, Any]]) -> dict[str, Any]:
     )
 
 
-def _pair_key(pack: dict[str, Any]) -> tuple[int, int, bool, int]:
-    cfun, ofun, state_inputs, afun = pack["pair"]
-    return id(cfun), id(ofun), state_inputs, id(afun)
+def _pair_key(pack: dict[str, Any]) -> tuple[int, int, bool, int, int]:
+    cfun, ofun, state_inputs, afun, bias_at = pack["pair"]
+    return id(cfun), id(ofun), state_inputs, id(afun), bias_at
 
 
 def tick_of(batch: dict[str, Any]) -> Any:

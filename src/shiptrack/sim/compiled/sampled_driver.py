@@ -3,9 +3,10 @@
 :mod:`shiptrack.sim.compiled.generated` writes a module from this file for each pair
 of a controller's and an observer's compiled forms (``shiptrack.blocks.CompiledForm``),
 replacing the header between the two ``generated header`` lines with imports of the
-two kernels (``CONTROLLER``, ``OBSERVER``, by their modules and names) and two
+two kernels (``CONTROLLER``, ``OBSERVER``, by their modules and names) and three
 constants (``STATE_INPUTS``: the controller takes ``[eta, nu]``, else measurements;
-``HAS_OBSERVER``).  numba compiles its :func:`tick`, a C callback
+``HAS_OBSERVER``; ``BIAS_AT``: where the observer's state holds its bias estimate,
+which the tick feeds forward into the command, -1: none).  numba compiles its :func:`tick`, a C callback
 (``numba.cfunc``, signature :data:`shiptrack.sim.compiled.sampled_kernels.TICK_SIGNATURE`)
 and caches it: only this small function depends on the blocks.  The loop itself
 (:func:`shiptrack.sim.compiled.sampled_kernels.run_one` and ``run_batch``: sensors,
@@ -15,7 +16,7 @@ every pair.
 
 One tick at ``t``: the observer's update (with the force the controller expected
 over the period that just ended), the controller's input and step, the end code the
-controller reports, the allocator's step (with a thruster layout: ``ALLOCATOR``,
+controller reports, the bias feed-forward, the allocator's step (with a thruster layout: ``ALLOCATOR``,
 ``HAS_ALLOCATOR``), and the force the controller expects over the next period.
 
 The header below makes the template importable on its own (a controller that
@@ -36,6 +37,7 @@ from shiptrack.sim.compiled.sampled_kernels import no_observer as OBSERVER
 STATE_INPUTS = False
 HAS_OBSERVER = False
 HAS_ALLOCATOR = False
+BIAS_AT = -1
 # -- generated header: end --
 
 from shiptrack.sim.compiled.sampled_kernels import (  # noqa: E402
@@ -111,6 +113,19 @@ def tick(t, p_, cp_, ncp, op_, nop, cs_, cs_next_, ncs, ob_, ob_next_, nos, io_,
         cs[i] = cs_next[i]
     if cstatus >= 0 and end == END_T_FINAL:
         end = int(cs[cstatus])
+    if BIAS_AT >= 0 and end == END_T_FINAL:
+        # the observer's bias estimate fed forward: command -= R(psi_hat)^T b_hat
+        # (SampledFullState with bias_feedforward, baselines.bias_feedforward)
+        c = math.cos(est[2])
+        s = math.sin(est[2])
+        b0 = ob[BIAS_AT]
+        b1 = ob[BIAS_AT + 1]
+        b2 = ob[BIAS_AT + 2]
+        if not (math.isfinite(b0) and math.isfinite(b1) and math.isfinite(b2)):
+            end = END_OBSERVER_NONFINITE
+        command[0] -= c * b0 + s * b1
+        command[1] -= -s * b0 + c * b1
+        command[2] -= b2
     if HAS_ALLOCATOR:
         # the demand to thrusts and angles, held over the period
         ALLOCATOR(als, command, t, ap, io[IO_THR:IO_THR + 2 * R_MAX], als_next)

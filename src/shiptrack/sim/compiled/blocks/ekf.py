@@ -331,4 +331,4 @@ def form(observer: Any) -> Any:
     from shiptrack.sim.compiled.blocks._observer import OS_NPRED
 
     return CompiledForm(update, pack(observer), N_ESTATE, initial_state=np.zeros(N_ESTATE),
-                        counters={"n_predicted": OS_NPRED})
+                        counters={"n_predicted": OS_NPRED}, bias=OS_X + 6)

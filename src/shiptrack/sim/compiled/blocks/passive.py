@@ -205,4 +205,4 @@ def form(observer: Any) -> Any:
     from shiptrack.sim.compiled.blocks._observer import OS_NPRED
 
     return CompiledForm(update, pack(observer), N_PSTATE, initial_state=np.zeros(N_PSTATE),
-                        counters={"n_predicted": OS_NPRED})
+                        counters={"n_predicted": OS_NPRED}, bias=OS_X + 9)
