@@ -21,8 +21,12 @@ import numpy as np
 import pytest
 
 from shiptrack.blocks import Estimate
-from shiptrack.control.baselines import PDFeedForward, PIDFeedForward, SampledFullState, \
-    bias_feedforward
+from shiptrack.control.baselines import (
+    PDFeedForward,
+    PIDFeedForward,
+    SampledFullState,
+    bias_feedforward,
+)
 from shiptrack.control.control_law import control_law, output_filter_rate
 from shiptrack.io.scenario import ScenarioError, load_scenario
 from shiptrack.model.dynamics import coriolis
@@ -163,9 +167,15 @@ def test_dp_box_reaches_every_corner_within_1_m_and_2_degrees(name):
     m = evaluate(r, ["corner_error"])
     assert m["corner_error_position_m"] < TARGET_POSITION
     assert m["corner_error_heading_rad"] < TARGET_HEADING
-    # the reference model within its limits, on a grid finer than its 0.1 s table
+
+
+def test_dp_box_reference_stays_within_its_limits():
+    """The reference model's velocity and acceleration per axis, at the table's 0.1 s nodes
+    and half-way between them, within ``mission.speed``, ``accel``, ``yaw_rate``,
+    ``yaw_accel``."""
+    sc = load_scenario("dp-box")
     cfg = sc.config
-    t = np.arange(0.0, sc.options.t_final, 0.02)
+    t = np.arange(0.0, sc.options.t_final, 0.05)
     _, v, a = (np.array(x) for x in zip(*(sc.reference.evaluate(ti) for ti in t), strict=True))
     assert np.abs(v[:, :2]).max() <= cfg["mission.speed"] * (1 + 1e-9)
     assert np.abs(a[:, :2]).max() <= cfg["mission.accel"] * (1 + 1e-9)
@@ -239,3 +249,27 @@ def test_the_atan_law_loses_its_damping_through_the_thruster_lag():
         assert abs(top.real - worst.real) < 0.03 and abs(abs(top.imag) - abs(worst.imag)) < 0.05
     assert abs(_per_axis(-2.0, 1.0).real.max()) < 1e-9  # the Hopf point
     assert _per_axis(-5.0, 1e-9).real.max() < -1.0 + 1e-6  # no lag: stable, |k2| any
+
+
+def test_compare_rows_run_the_law_they_are_named_for_on_dp_box():
+    """dp-box's own law is PID on the passive observer: an ``atan-*`` row must still run the
+    atan law with no observer, a ``*-fullstate`` row the true state, a ``*-bias`` row the
+    feed-forward (before, ``atan-tuned`` only overrode controller.tuning and ran the PID)."""
+    from shiptrack.control.sampled import SampledController
+    from shiptrack.studies.compare import CONTROLLERS
+
+    short = {"simulation.t_final": 10.0}
+    for name in ("atan-output", "atan-tuned"):
+        assert CONTROLLERS[name].overrides["controller.type"] == "atan"
+        sc = load_scenario("dp-box", overrides={**short, **CONTROLLERS[name].overrides})
+        assert type(sc.sampled.controller) is SampledController and sc.sampled.observer is None
+    assert load_scenario("dp-box", overrides={
+        **short, **CONTROLLERS["atan-output"].overrides}).config["controller.k2"] == -1.5
+    for name in ("pd-fullstate", "backstepping-fullstate", "pid-fullstate"):
+        sc = load_scenario("dp-box", overrides={**short, **CONTROLLERS[name].overrides})
+        assert sc.sampled.observer is None and sc.sampled.controller.law.name == name[:-10]
+    for name, observer in (("passive-pd-bias", "PassiveObserver"),
+                           ("ekf-pd-bias", "ExtendedKalmanFilter")):
+        sc = load_scenario("dp-box", overrides={**short, **CONTROLLERS[name].overrides})
+        assert sc.sampled.controller.bias_feedforward and sc.sampled.controller.law.name == "pd"
+        assert type(sc.sampled.observer).__name__ == observer

@@ -304,7 +304,10 @@ def test_the_keys_reach_the_controller_and_the_force_scale_is_recorded():
 def test_compare_names_are_sampled_only_and_set_the_type():
     from shiptrack.studies.compare import CONTROLLERS, check_names
 
-    assert CONTROLLERS["nmpc-fullstate"].overrides == {"controller.type": "nmpc"}
+    # a *-fullstate row also says observer.type = "none" (a scenario's own observer, as
+    # dp-box's passive one, would otherwise feed the oracle an estimate)
+    assert CONTROLLERS["nmpc-fullstate"].overrides == {"controller.type": "nmpc",
+                                                       "observer.type": "none"}
     assert CONTROLLERS["ekf-nmpc"].overrides["observer.type"] == "ekf"
     with pytest.raises(ScenarioError, match="sampled-data law"):
         check_names(["nmpc-fullstate"], loop="continuous")

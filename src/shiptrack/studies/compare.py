@@ -188,6 +188,13 @@ CONTROLLERS: dict[str, ControllerSpec] = {c.name: c for c in (
     _baseline("pd", "ekf", "PD fed by an extended Kalman filter on [eta, nu]"),
     _baseline("pd", "high-gain", "PD fed by a dirty-derivative (high-gain) observer: the "
               "naive reference"),
+    *(ControllerSpec(
+        f"{obs}-pd-bias", {**_baseline("pd", obs, "").overrides,
+                           "controller.bias_feedforward": True},
+        f"PD fed by the {what}, its bias estimate fed forward (tau = PD - R^T b_hat; Loria, "
+        "Fossen and Panteley 2000): the DP design without integral action "
+        "(controller.bias_feedforward, docs/missions.md)", ("sampled",), _OBSERVER_WHY)
+      for obs, what in (("passive", "passive observer"), ("ekf", "extended Kalman filter"))),
     ControllerSpec(
         "nmpc-fullstate", {"controller.type": "nmpc", "observer.type": "none"},
         "nonlinear MPC on the true state (CasADi: multiple shooting, SQP; the nmpc.* keys; "

@@ -6,9 +6,10 @@ replacing the header between the two ``generated header`` lines with imports of 
 two kernels (``CONTROLLER``, ``OBSERVER``, by their modules and names) and three
 constants (``STATE_INPUTS``: the controller takes ``[eta, nu]``, else measurements;
 ``HAS_OBSERVER``; ``BIAS_AT``: where the observer's state holds its bias estimate,
-which the tick feeds forward into the command, -1: none).  numba compiles its :func:`tick`, a C callback
-(``numba.cfunc``, signature :data:`shiptrack.sim.compiled.sampled_kernels.TICK_SIGNATURE`)
-and caches it: only this small function depends on the blocks.  The loop itself
+which the tick feeds forward into the command, -1: none).  numba compiles its
+:func:`tick`, a C callback (``numba.cfunc``, signature
+:data:`shiptrack.sim.compiled.sampled_kernels.TICK_SIGNATURE`) and caches it: only
+this small function depends on the blocks.  The loop itself
 (:func:`shiptrack.sim.compiled.sampled_kernels.run_one` and ``run_batch``: sensors,
 the record of a tick, thrusters, environment, plant, the embedded Runge-Kutta pair)
 takes the tick as a first-class function argument, so it is compiled once, for
@@ -16,8 +17,9 @@ every pair.
 
 One tick at ``t``: the observer's update (with the force the controller expected
 over the period that just ended), the controller's input and step, the end code the
-controller reports, the bias feed-forward, the allocator's step (with a thruster layout: ``ALLOCATOR``,
-``HAS_ALLOCATOR``), and the force the controller expects over the next period.
+controller reports, the bias feed-forward (``BIAS_AT``), the allocator's step (with a
+thruster layout: ``ALLOCATOR``, ``HAS_ALLOCATOR``), and the force the controller expects
+over the next period.
 
 The header below makes the template importable on its own (a controller that
 commands nothing, no observer); its tick is never compiled from here.
