@@ -216,7 +216,7 @@ class CompiledStep:
         self._ob_next = np.empty_like(self._ob)
         self._io = np.zeros(k.N_IO)
         self._k = k
-        address = driver(*pack["pair"]).tick.address
+        address = driver(*pack["pair"], bias_at=pack["bias_at"]).tick.address
         arrays = (self._p, pack["cpar"], pack["opar"], self._cs, self._cs_next, self._ob,
                   self._ob_next, self._io)
         p, cpar, opar, cs_, csn, ob, obn, io = (a.ctypes.data for a in arrays)
