@@ -139,11 +139,19 @@ def test_the_observers_hand_their_bias_to_the_estimate():
 
 @pytest.mark.parametrize("change", [{"controller.type": "pid"},
                                     {"controller.type": "pd", "observer.type": "high-gain"},
-                                    {"controller.type": "pd", "observer.type": "none"}])
+                                    {"controller.type": "pd", "observer.type": "none"},
+                                    {"controller.type": "atan", "observer.type": "none"}])
 def test_bias_feedforward_refuses_what_it_cannot_run(change):
     with pytest.raises(ScenarioError) as err:
         load_scenario("dp-box", overrides={**change, "controller.bias_feedforward": True})
     assert err.value.where == "controller.bias_feedforward"
+
+
+def test_bias_feedforward_is_a_sampled_loop_key():
+    with pytest.raises(ScenarioError) as err:
+        load_scenario("paper-fig1", overrides={"controller.type": "pd",
+                                               "controller.bias_feedforward": True})
+    assert err.value.where == "controller.bias_feedforward" and "sampled" in str(err.value)
 
 
 #: The configurations of dp-box that reach every corner (docs/missions.md, dp-box).

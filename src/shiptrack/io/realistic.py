@@ -472,6 +472,8 @@ def controller_choice(cfg: dict[str, Any], given: set[str], record: VesselRecord
     """
     kind = cfg["controller.type"]
     loop = cfg["simulation.loop"]
+    if cfg["controller.bias_feedforward"]:
+        _check_bias_feedforward(cfg)
     if plugin_blocks.is_plugin("controller", kind):
         return _plugin_choice(cfg, record, nominal, loop)
     if kind == "los":
@@ -487,8 +489,6 @@ def controller_choice(cfg: dict[str, Any], given: set[str], record: VesselRecord
             raise ScenarioError("observer.type", "observers run in the sampled-data loop; set "
                                 'simulation.loop = "sampled" (the continuous loop feeds a '
                                 "baseline the true state)")
-    if cfg["controller.bias_feedforward"]:
-        _check_bias_feedforward(cfg)
     if kind != "atan" and loop == "continuous" and cfg["simulation.engine"] == "fast":
         raise ScenarioError("simulation.engine", f'controller.type = "{kind}" runs on the '
                             'readable continuous loop only; use "auto" or "reference"')
