@@ -272,7 +272,8 @@ def sampled_setup(
             observer = observer_block(cfg, omega_b, nominal, period, reference)
         elif law is not None:
             # the controller's own copy of the thrusters (the observer's expected force)
-            ctrl = SampledFullState(law, period, actuator_model=_actuators(cfg))
+            ctrl = SampledFullState(law, period, actuator_model=_actuators(cfg),
+                                    bias_feedforward=cfg["controller.bias_feedforward"])
             observer = observer_block(cfg, omega_b, nominal, period, reference)
         else:
             ctrl = SampledController(
@@ -472,6 +473,8 @@ def controller_choice(cfg: dict[str, Any], given: set[str], record: VesselRecord
     """
     kind = cfg["controller.type"]
     loop = cfg["simulation.loop"]
+    if cfg["controller.bias_feedforward"]:
+        _check_bias_feedforward(cfg)
     if plugin_blocks.is_plugin("controller", kind):
         return _plugin_choice(cfg, record, nominal, loop)
     if kind == "los":
@@ -505,6 +508,27 @@ def controller_choice(cfg: dict[str, Any], given: set[str], record: VesselRecord
     if kind == "nmpc":
         return nmpc_controller(cfg, nominal, reference), omega_b, k2
     return full_state_law(cfg, omega_b, nominal, reference), omega_b, k2
+
+
+#: The laws ``controller.bias_feedforward`` adds the observer's bias estimate to, and the
+#: observers that estimate one (``Estimate.b``).
+BIAS_FEEDFORWARD_LAWS = ("pd", "backstepping")
+BIAS_OBSERVERS = ("passive", "ekf")
+
+
+def _check_bias_feedforward(cfg: dict[str, Any]) -> None:
+    """Refuse ``controller.bias_feedforward`` without a law and an observer it works with."""
+    kind, obs = cfg["controller.type"], cfg["observer.type"]
+    if kind not in BIAS_FEEDFORWARD_LAWS:
+        why = (" (PID's integral already estimates the bias)" if kind == "pid" else "")
+        raise ScenarioError("controller.bias_feedforward", f'controller.type = "{kind}" takes '
+                            f"no bias feed-forward{why}; it is for "
+                            f'{" and ".join(repr(k) for k in BIAS_FEEDFORWARD_LAWS)}, or set it '
+                            "false")
+    if obs not in BIAS_OBSERVERS:
+        raise ScenarioError("controller.bias_feedforward", f'observer.type = "{obs}" estimates '
+                            "no bias; the feed-forward needs "
+                            f'{" or ".join(repr(k) for k in BIAS_OBSERVERS)} (docs/missions.md)')
 
 
 def _plugin_choice(cfg: dict[str, Any], record: VesselRecord | None, nominal: Vessel,
