@@ -4,8 +4,8 @@ Checks, on the project's own code:
 
 * the compiled right-hand side, analytic Jacobian and controller step equal
   the reference ones (:mod:`shiptrack.sim.continuous`, :mod:`shiptrack.control.control_law`)
-  to round-off, for diagonal and full ``M``, ``D``, model mismatch, Sinusoid
-  and Line references, with a disturbance;
+  to round-off, for diagonal and full ``M``, ``D``, model mismatch, Sinusoid,
+  Line and a mission's Tabulated references, with a disturbance;
 * whole runs agree with :func:`shiptrack.simulate` to ~1e-6 m on the paper
   scenario (k2 = -3e6 and -10), under the Figure-2 disturbance (k2 = -5e6)
   and on randomised scenarios, including the heading wrap and the terminal
@@ -42,6 +42,7 @@ from shiptrack.sim.continuous import (  # noqa: E402
 from shiptrack.sim.engine import simulate_auto  # noqa: E402
 from shiptrack.sim.result import Status  # noqa: E402
 from shiptrack.world.disturbance import NoDisturbance, RandomHeldForce  # noqa: E402
+from shiptrack.world.mission import path_reference, plan_path  # noqa: E402
 from shiptrack.world.reference import Line, Reference, paper_reference  # noqa: E402
 
 OCR = monohull_32m_ocr()
@@ -50,6 +51,10 @@ FULL = Vessel(
     D=[[215e2, 1e2, 3e2], [-2e2, 497e2, 1e3], [1e2, 2e3, 802e4]],
 )
 LINE = Line(start=[1.0, 2.0, 0.3], velocity=[0.5, -0.2, 0.01])
+#: A mission's tabulated reference: an L of 30 m and 20 m at 2 m/s (about 45 s; the
+#: kernel tests' times up to 60 s also reach the end pose held at rest).
+MISSION = path_reference(plan_path([[0.0, 0.0], [30.0, 0.0], [30.0, 20.0]], 2.0, 0.1, 0.1,
+                                   10.0), 40.0)
 
 
 def scenario(
@@ -110,6 +115,7 @@ KERNEL_CASES = [
     pytest.param(FULL, FULL, LINE, id="full-line"),
     pytest.param(FULL, OCR, paper_reference(), id="model-mismatch"),
     pytest.param(monohull_32m(), monohull_32m(), LINE, id="related-papers-line"),
+    pytest.param(FULL, OCR, MISSION, id="mission"),
 ]
 
 
@@ -188,7 +194,8 @@ def test_unsupported_reference_is_refused():
         def evaluate(self, t):
             return np.zeros(3), np.zeros(3), np.zeros(3)
 
-    with pytest.raises(TypeError, match="Sinusoid and Line"):
+    # (a mission's Tabulated reference runs compiled since issue 21: the message names it)
+    with pytest.raises(TypeError, match="Sinusoid, Line and Tabulated"):
         simulate_fast(scenario(reference=Circle()))
 
 

@@ -171,8 +171,9 @@ def simulate_fast(scenario: Problem) -> SimulationResult:
     Parameters
     ----------
     scenario : Problem
-        Its reference must be a :class:`~shiptrack.world.reference.Sinusoid` or
-        :class:`~shiptrack.world.reference.Line`, and it must not be a sampled-data
+        Its reference must be a :class:`~shiptrack.world.reference.Sinusoid`,
+        :class:`~shiptrack.world.reference.Line` or a mission's
+        :class:`~shiptrack.world.mission.Tabulated`, and it must not be a sampled-data
         scenario (see :func:`unsupported`).
 
     Raises

@@ -137,8 +137,9 @@ def run_packed(
     ----------
     y0 : ndarray (N, 9)
         Initial states ``[eta, nu, theta]``.
-    p : ndarray (N, N_PARAMS)
-        Parameter vectors (:func:`shiptrack.sim.compiled.params.pack_params`).
+    p : ndarray (N, N_PARAMS + longest table)
+        Parameter vectors (:func:`shiptrack.sim.compiled.params.pack_params`), each
+        zero-padded to the longest: a mission's table follows ``N_PARAMS``.
     breaks : ndarray (N, S + 1)
         Breakpoints, padded; run ``i`` uses ``breaks[i, :nseg[i] + 1]``.
     forces : ndarray (N, S, 3)
@@ -222,20 +223,24 @@ def _pack(scenarios: Sequence[Problem], t_stat: float):
     forces = np.zeros((n, s_max, 3))
     nseg = np.zeros(n, dtype=np.int64)
     y0 = np.empty((n, N_STATE))
-    p = np.empty((n, pack_params(scenarios[0].vessel, scenarios[0].reference, -1.0).size))
-    opts = np.empty((n, len(pack_options(1e-8, 1e-8))))
     cache: dict[tuple[int, int, int, float], Array] = {}
+    rows = []
+    for sc in scenarios:
+        ctrl = sc.controller
+        key = (id(sc.vessel), id(ctrl.vessel), id(sc.reference), ctrl.k2)
+        if key not in cache:
+            cache[key] = pack_params(sc.vessel, sc.reference, ctrl.k2, model=ctrl.vessel)
+        rows.append(cache[key])
+    # a mission's table follows N_PARAMS: rows are zero-padded to the longest table
+    p = np.zeros((n, max(row.size for row in rows)))
+    opts = np.empty((n, len(pack_options(1e-8, 1e-8))))
     for i, (sc, (b, f)) in enumerate(zip(scenarios, segs, strict=True)):
         k = len(f)
         nseg[i] = k
         breaks[i, : k + 1] = b
         breaks[i, k + 1:] = b[-1]
         forces[i, :k] = f
-        ctrl = sc.controller
-        key = (id(sc.vessel), id(ctrl.vessel), id(sc.reference), ctrl.k2)
-        if key not in cache:
-            cache[key] = pack_params(sc.vessel, sc.reference, ctrl.k2, model=ctrl.vessel)
-        p[i] = cache[key]
+        p[i, :rows[i].size] = rows[i]
         y0[i] = initial_state(sc.eta0, sc.nu0)
         o = sc.options
         opts[i] = pack_options(o.rtol, o.atol, o.max_step, o.divergence_bound, t_stat=t_stat)
@@ -256,7 +261,8 @@ def simulate_batch(
     Parameters
     ----------
     scenarios : sequence of Scenario
-        Continuous-loop scenarios: any vessels, references (Sinusoid or Line),
+        Continuous-loop scenarios: any vessels, references (Sinusoid, Line or a
+        mission's Tabulated; the parameter rows are zero-padded to the longest table),
         gains, initial states, disturbances and tolerances, all with the same
         ``t_final`` and ``output_dt``.  Or sampled-data scenarios
         (``simulation.loop = "sampled"``): any mix of seeds, gains, controller

@@ -37,8 +37,10 @@ def unsupported(scenario: Problem) -> str | None:
     """Why the fast path cannot run ``scenario``, or None when it can.
 
     Continuous loop: the compiled Radau IIA path covers a
-    :class:`~shiptrack.world.reference.Sinusoid` or
-    :class:`~shiptrack.world.reference.Line` reference and any piecewise-constant
+    :class:`~shiptrack.world.reference.Sinusoid`,
+    :class:`~shiptrack.world.reference.Line` or
+    :class:`~shiptrack.world.mission.Tabulated` (a ``[mission]``) reference and any
+    piecewise-constant
     disturbance, not the reference engine's own options (a ``solve_ivp`` method
     other than the default BDF, the literal ``xi`` filter form).
 
@@ -55,6 +57,7 @@ def unsupported(scenario: Problem) -> str | None:
     (the reason names it).
     The continuous full-state loop (``scenario.law``) is readable only.
     """
+    from shiptrack.world.mission import Tabulated
     from shiptrack.world.reference import Line, Sinusoid
 
     if getattr(scenario, "sampled", None) is not None:
@@ -68,11 +71,12 @@ def unsupported(scenario: Problem) -> str | None:
     if law is not None:
         return (f"the full-state law {type(law).__name__} runs on the readable continuous "
                 "loop only (shiptrack.sim.continuous_fullstate)")
-    if type(scenario.reference) not in (Sinusoid, Line):
-        # Exact types: the compiled path re-implements these two references, so a
-        # subclass with its own evaluate() must run on the reference engine.
+    if type(scenario.reference) not in (Sinusoid, Line, Tabulated):
+        # Exact types: the compiled path re-implements these references (a Tabulated
+        # one from its table), so a subclass with its own evaluate() must run on the
+        # reference engine.
         return (
-            "the fast path supports Sinusoid and Line references, got "
+            "the fast path supports Sinusoid, Line and Tabulated references, got "
             f"{type(scenario.reference).__name__}"
         )
     opts = scenario.options

@@ -19,9 +19,11 @@ segment of ``numpy.searchsorted(breaks, t, side="right") - 1``), ``xi = theta -
 k2 (eta - eta_d)`` of eq (25) (unwrapped error, as there) and the Lyapunov
 function ``V`` of eq (13) on the filtered error ``s`` of eq (10).
 
-The reference, the wrap and law (16) are the shared inlined bodies of
+The reference (:func:`shiptrack.sim.compiled.kernels.reference_at`: the closed form
+or a mission's table), the wrap and law (16) are the shared inlined bodies of
 :mod:`shiptrack.sim.compiled.equations`
 (:func:`~shiptrack.sim.compiled.equations.reference_axis`,
+:func:`~shiptrack.sim.compiled.equations.reference_table`,
 :func:`~shiptrack.sim.compiled.equations.wrap_angle`,
 :func:`~shiptrack.sim.compiled.equations.law16_body`, with
 :mod:`shiptrack.sim.compiled.kernels`' parameter layout): the integrator's
@@ -53,19 +55,9 @@ from shiptrack.sim.compiled.equations import (
     earth_to_body,
     law16_body,
     mat3_vec,
-    reference_axis,
     wrap_angle,
 )
-from shiptrack.sim.compiled.kernels import (
-    P_AMP,
-    P_C0,
-    P_C1,
-    P_DC,
-    P_K2,
-    P_MC,
-    P_OMEGA,
-    P_PHASE,
-)
+from shiptrack.sim.compiled.kernels import P_DC, P_K2, P_MC, reference_at
 
 __all__ = [
     "derived_table", "lyapunov13", "N_COLUMNS", "C_T", "C_ETA", "C_NU", "C_ETA_D", "C_E",
@@ -151,7 +143,7 @@ def derived_table(
         writes them) is the fast case of the disturbance lookup.
     Y : ndarray (n, 9)
         States ``[eta, nu, theta]`` (``theta`` filter form).
-    p : ndarray (N_PARAMS,)
+    p : ndarray (N_PARAMS + table,)
         Packed parameters (:mod:`shiptrack.sim.compiled.kernels` layout): reference,
         ``k2`` and the controller's ``M``, ``D``.
     breaks : ndarray (m + 1,)
@@ -173,6 +165,7 @@ def derived_table(
     nb = breaks.shape[0]
     nf = forces.shape[0]
     k2 = p[P_K2]
+    buf = np.empty(9)  # a tabulated reference's scratch (kernels.reference_at)
     j = 0  # last break <= t[i]: numpy.searchsorted(breaks, t[i], "right") - 1
     for i in range(n):
         ti = t[i]
@@ -193,13 +186,8 @@ def derived_table(
         th0 = Y[i, 6]
         th1 = Y[i, 7]
         th2 = Y[i, 8]
-        # reference eta_d, eta_d', eta_d''
-        r0, vd0, ad0, _ = reference_axis(ti, p[P_C0], p[P_C1], p[P_AMP], p[P_OMEGA],
-                                         p[P_PHASE])
-        r1, vd1, ad1, _ = reference_axis(ti, p[P_C0 + 1], p[P_C1 + 1], p[P_AMP + 1],
-                                         p[P_OMEGA + 1], p[P_PHASE + 1])
-        r2, vd2, ad2, _ = reference_axis(ti, p[P_C0 + 2], p[P_C1 + 2], p[P_AMP + 2],
-                                         p[P_OMEGA + 2], p[P_PHASE + 2])
+        # reference eta_d, eta_d', eta_d'' (closed form, or a mission's table)
+        r0, r1, r2, vd0, vd1, vd2, ad0, ad1, ad2 = reference_at(ti, p, buf)
         # tracking error, lifted (for xi) and wrapped (for law 16 and V)
         l0 = x - r0
         l1 = y - r1

@@ -4,7 +4,9 @@ The continuous engine (:mod:`shiptrack.sim.compiled.kernels`) and the
 sampled-data engine (:mod:`shiptrack.sim.compiled.sampled_kernels`) share the
 body-frame arithmetic of control law (16), the rotation ``J(psi)`` of eq (1),
 the Coriolis term ``C(nu) nu`` and the ``M^-1`` product of the plant (1), the
-closed-form reference and the heading wrap.  Each is one function here.
+closed-form reference and the heading wrap.  Each is one function here.  So is
+the evaluation of a tabulated reference (a mission's
+:class:`~shiptrack.world.mission.Tabulated`), :func:`reference_table`.
 
 Every function is ``numba.njit(cache=True, inline="always")`` on scalars (a
 3x3 matrix comes as a 1-D parameter array and the offset of its row-major
@@ -13,7 +15,9 @@ numba splices the function's IR into the caller before type inference, so a
 caller compiles to the same flat code, with no call, as when the arithmetic
 was written out in it.  The floating-point operations and their order are
 those the engines had written out (no ``fastmath``), so the engines' results
-are bit-identical to the flat kernels'.
+are bit-identical to the flat kernels'.  :func:`reference_table` is the one
+exception: a binary search and loops over an array, it is an ordinary (called)
+``numba.njit(cache=True)`` function that writes into an output array.
 
 numba's on-disk cache of a caller is invalidated only when the caller's own
 source file changes, not when an inlined function from this file changes.
@@ -45,6 +49,7 @@ __all__ = [
     "law16_alpha",
     "law16_axis",
     "law16_body",
+    "reference_table",
 ]
 
 _TWO_PI = 2.0 * math.pi
@@ -292,3 +297,51 @@ def law16_body(
     tau1 = -G1 - mb1 + q0 * be2 + db1
     tau2 = -g2 - mb2 + q1 * be0 - q0 * be1 + db2
     return tau0, tau1, tau2, A0, A1, A2, Cf0, Cf1, Cf2
+
+
+@njit(cache=True)
+def reference_table(t: float, par: np.ndarray, o: int, n: int, out: np.ndarray) -> None:
+    """A :class:`~shiptrack.world.mission.Tabulated` reference at ``t`` into ``out``:
+    ``eta_d, eta_d', eta_d''`` in ``out[0:3], out[3:6], out[6:9]`` (as
+    :func:`shiptrack.sim.compiled.sampled_kernels.reference`).  The table of ``n`` nodes
+    is at ``par[o:]``: the times ``t_0..t_n-1``, then the interpolant's coefficients
+    ``c[k, j, axis]``, ``(n - 1) x 6 x 3``, row-major.
+
+    The same arithmetic, in the same order, as ``Tabulated.evaluate_many``: the interval
+    ``k`` of ``searchsorted(t_i, t, "right") - 1`` clipped to ``[0, n - 2]`` (binary
+    search), ``tau = clip((t - t_k) / h, 0, 1)``, the polynomial ``sum_j c_j tau^j`` and
+    its first two derivatives by Horner's rule, divided by ``h`` and ``h^2``; outside
+    ``[t_0, t_n-1]`` the end pose at rest.
+
+    Both compiled loops call it: the sampled loop's
+    :func:`~shiptrack.sim.compiled.sampled_kernels.reference` and the continuous loop's
+    :func:`~shiptrack.sim.compiled.kernels.reference9`.  The table is packed by
+    :func:`shiptrack.sim.compiled.params.reference_table_numbers`.
+    """
+    lo = 0
+    hi = n
+    while lo < hi:  # the first node later than t
+        mid = (lo + hi) // 2
+        if par[o + mid] <= t:
+            lo = mid + 1
+        else:
+            hi = mid
+    k = min(max(lo - 1, 0), n - 2)
+    tk = par[o + k]
+    h = par[o + k + 1] - tk
+    tau = min(max((t - tk) / h, 0.0), 1.0)
+    outside = t < par[o] or t > par[o + n - 1]
+    c = o + n + 18 * k
+    for i in range(3):
+        p = par[c + 15 + i]
+        for j in range(4, -1, -1):
+            p = p * tau + par[c + 3 * j + i]
+        dp = 5 * par[c + 15 + i]
+        for j in range(4, 0, -1):
+            dp = dp * tau + j * par[c + 3 * j + i]
+        ddp = 20 * par[c + 15 + i]
+        for j in range(4, 1, -1):
+            ddp = ddp * tau + j * (j - 1) * par[c + 3 * j + i]
+        out[i] = p
+        out[3 + i] = 0.0 if outside else dp / h
+        out[6 + i] = 0.0 if outside else ddp / (h * h)

@@ -124,6 +124,7 @@ from shiptrack.sim.compiled.equations import (
     plant_acceleration_body,
     reference_axis,
     reference_position,
+    reference_table,
     wrap_angle,
 )
 
@@ -169,19 +170,60 @@ P_OMEGA = 37
 P_PHASE = 40
 P_MC = 43
 P_DC = 52
-#: Length of the parameter vector ``p``.
+#: Length of the parameter vector ``p`` before a tabulated reference's table.
 N_PARAMS = 61
-#: Shape of the scratch array of :func:`jacobian`.
-N_WORK = (21, 7)
-
+#: Shape of the scratch array of :func:`jacobian` (row 21: the reference's nine numbers).
+N_WORK = (22, 9)
 
 
 @njit(cache=True, inline="always")
-def _control_law(t, eta0, eta1, psi, th0, th1, th2, p):
+def reference_at(t, p, buf):
+    """The reference at ``t``: ``(r0, r1, r2, vd0, vd1, vd2, ad0, ad1, ad2)``.
+
+    ``eta_d`` (m, m, rad), ``eta_d'`` and ``eta_d''`` (earth frame).  The closed form
+    ``eta_d,i = c0_i + c1_i t + a_i sin(w_i t + p_i)``
+    (:func:`~shiptrack.sim.compiled.equations.reference_axis`: ``Sinusoid``, ``Line``),
+    or, when ``p[P_C0]`` is NaN, a :class:`~shiptrack.world.mission.Tabulated`
+    reference (a mission) whose table of ``p[P_C0 + 2]`` nodes starts at
+    ``p[P_C0 + 1]`` (:func:`shiptrack.sim.compiled.params.pack_reference`), evaluated by
+    the sampled loop's kernel :func:`~shiptrack.sim.compiled.equations.reference_table`
+    into the scratch array ``buf`` (9 numbers; untouched for a closed form).
+    """
+    if math.isnan(p[P_C0]):
+        reference_table(t, p, int(p[P_C0 + 1]), int(p[P_C0 + 2]), buf)
+        return buf[0], buf[1], buf[2], buf[3], buf[4], buf[5], buf[6], buf[7], buf[8]
+    r0, vd0, ad0, _ = reference_axis(t, p[P_C0], p[P_C1], p[P_AMP], p[P_OMEGA], p[P_PHASE])
+    r1, vd1, ad1, _ = reference_axis(t, p[P_C0 + 1], p[P_C1 + 1], p[P_AMP + 1],
+                                     p[P_OMEGA + 1], p[P_PHASE + 1])
+    r2, vd2, ad2, _ = reference_axis(t, p[P_C0 + 2], p[P_C1 + 2], p[P_AMP + 2],
+                                     p[P_OMEGA + 2], p[P_PHASE + 2])
+    return r0, r1, r2, vd0, vd1, vd2, ad0, ad1, ad2
+
+
+@njit(cache=True, inline="always")
+def _reference_pose(t, p):
+    """``eta_d`` at ``t`` alone (m, m, rad), as :func:`reference_at`'s first three numbers.
+
+    For the event and error-tracking functions, which have no scratch array: a table
+    is evaluated into a fresh one (a mission's run only).
+    """
+    if math.isnan(p[P_C0]):
+        buf = np.empty(9)
+        reference_table(t, p, int(p[P_C0 + 1]), int(p[P_C0 + 2]), buf)
+        return buf[0], buf[1], buf[2]
+    return (reference_position(t, p[P_C0], p[P_C1], p[P_AMP], p[P_OMEGA], p[P_PHASE]),
+            reference_position(t, p[P_C0 + 1], p[P_C1 + 1], p[P_AMP + 1], p[P_OMEGA + 1],
+                               p[P_PHASE + 1]),
+            reference_position(t, p[P_C0 + 2], p[P_C1 + 2], p[P_AMP + 2], p[P_OMEGA + 2],
+                               p[P_PHASE + 2]))
+
+
+@njit(cache=True, inline="always")
+def _control_law(t, eta0, eta1, psi, th0, th1, th2, p, buf):
     """Control law (16) in the body frame, and what :func:`rhs` reuses from it.
 
-    The reference at ``t`` (:func:`~shiptrack.sim.compiled.equations.reference_axis`),
-    the wrapped error and :func:`~shiptrack.sim.compiled.equations.law16_body`
+    The reference at ``t`` (:func:`reference_at`, ``buf`` its scratch array), the
+    wrapped error and :func:`~shiptrack.sim.compiled.equations.law16_body`
     with this module's parameter layout.  Inlined (numba ``inline="always"``)
     into :func:`rhs` and :func:`controller_step`, so both evaluate the same
     arithmetic with no call.
@@ -189,11 +231,7 @@ def _control_law(t, eta0, eta1, psi, th0, th1, th2, p):
     the command, ``Atan e``, ``C_f``, ``eta_d'`` and ``cos psi``, ``sin psi``.
     """
     # reference eta_d, eta_d', eta_d''
-    r0, vd0, ad0, _ = reference_axis(t, p[P_C0], p[P_C1], p[P_AMP], p[P_OMEGA], p[P_PHASE])
-    r1, vd1, ad1, _ = reference_axis(t, p[P_C0 + 1], p[P_C1 + 1], p[P_AMP + 1],
-                                     p[P_OMEGA + 1], p[P_PHASE + 1])
-    r2, vd2, ad2, _ = reference_axis(t, p[P_C0 + 2], p[P_C1 + 2], p[P_AMP + 2],
-                                     p[P_OMEGA + 2], p[P_PHASE + 2])
+    r0, r1, r2, vd0, vd1, vd2, ad0, ad1, ad2 = reference_at(t, p, buf)
     # law (16) on the tracking error, heading wrapped
     c = math.cos(psi)
     s = math.sin(psi)
@@ -214,12 +252,13 @@ def rhs(t: float, y: np.ndarray, p: np.ndarray, tau_w: np.ndarray, dy: np.ndarra
         Time, s.
     y : ndarray (9,)
         ``[eta, nu, theta]``.
-    p : ndarray (N_PARAMS,)
+    p : ndarray (N_PARAMS + table,)
         Packed parameters (module docstring).
     tau_w : ndarray (3,)
         Body-frame disturbance of the current segment, N, N, N m.
     dy : ndarray (9,)
-        Output.
+        Output; also the scratch array of a tabulated reference (:func:`reference_at`),
+        read before ``dy`` is written (``dy`` must not be ``y``).
     """
     k2 = p[P_K2]
     u = y[3]
@@ -229,7 +268,7 @@ def rhs(t: float, y: np.ndarray, p: np.ndarray, tau_w: np.ndarray, dy: np.ndarra
     th1 = y[7]
     th2 = y[8]
     tau0, tau1, tau2, A0, A1, A2, Cf0, Cf1, Cf2, vd0, vd1, vd2, c, s = _control_law(
-        t, y[0], y[1], y[2], th0, th1, th2, p
+        t, y[0], y[1], y[2], th0, th1, th2, p, dy
     )
     xd, yd = body_to_earth(c, s, u, v)
     # plant (1): M nu' = tau + tau_w - C(nu) nu - D nu
@@ -269,87 +308,64 @@ def _coriolis_jacobian(p, off, w0, w1, w2, out):
     out[2, 2] = w0 * p[off + 5] - w1 * p[off + 2]
 
 
-@njit(cache=True)
-def jacobian(
-    t: float, y: np.ndarray, p: np.ndarray, jac: np.ndarray, work: np.ndarray
-) -> None:
-    """Analytic Jacobian ``dF/dy`` (9, 9) of :func:`rhs`, into ``jac``.
+@njit(cache=True, inline="always")
+def _law_axis_partials(i, e, th, vdi, adi, k2, c, s, jac, dG, dbe, dB, gv, av, bv):
+    """Axis ``i`` of law (16) and filter (12): its partial derivatives in ``e_i``, ``theta_i``.
 
-    The disturbance is additive in (1) and piecewise constant, so the
-    Jacobian does not depend on it.  ``work`` is scratch space of shape
-    :data:`N_WORK`.  (The Radau IIA integrator needs no ``dF/dt``, so none is
-    computed.)
-
-    Derivation: the chain rule through the body-frame form of the module
-    docstring.  ``e_i`` and ``theta_i`` enter ``g_i``, ``alpha_i`` and the
-    bracket ``b_i`` of axis ``i`` only; ``psi`` also rotates every body-frame
-    vector, ``d(J^T w)/dpsi = [W_2, -W_1, 0]`` for ``W = J^T w``; the heading
-    wrap is locally the identity.  With ``K = dtau/dbeta = dC_c(beta)beta/dbeta
-    + D_c - M_c (beta_3 S + (S beta) e_3^T)``,
-    ``dtau = -dG - M_c dB + K dbeta`` and ``dnu' = M^{-1} dtau``.
+    Writes column ``i`` (d/de_i) and ``3 + i`` (d/dtheta_i) of ``dG``, ``dbe`` and ``dB``
+    (the earth-frame ``g_i``, ``alpha_i``, ``b_i`` of :func:`~.equations.law16_axis`
+    rotated by column ``i`` of ``J^T``), the axis' ``g_i, alpha_i, b_i`` into ``gv, av,
+    bv`` and the filter row's ``d theta_i'/de_i`` and ``d theta_i'/dtheta_i`` into
+    ``jac`` (see :func:`jacobian`).
     """
-    k2 = p[P_K2]
-    psi = y[2]
-    u = y[3]
-    v = y[4]
-    r = y[5]
-    c = math.cos(psi)
-    s = math.sin(psi)
-    dG = work[0:3]
-    dbe = work[3:6]
-    dB = work[6:9]
-    K = work[9:12]
-    Q = work[12:15]
-    dtau = work[15:18]  # columns 0-5: d/d(eta, theta); column 6: the e_psi part of psi
-    gv = work[18]
-    av = work[19]
-    bv = work[20]
-    work[0:9, :] = 0.0
-    jac[:, :] = 0.0
-    for i in range(3):
-        ref, vdi, adi, _ = reference_axis(t, p[P_C0 + i], p[P_C1 + i], p[P_AMP + i],
-                                          p[P_OMEGA + i], p[P_PHASE + i])
-        e = y[i] - ref
-        if i == 2:
-            e = wrap_angle(e)
-        th = y[6 + i]
-        Ae, Ce, Cf, gi, ai, bi = law16_axis(e, th, vdi, adi, k2)
-        s2 = math.sin(2.0 * th)
-        gv[i] = gi
-        av[i] = ai
-        bv[i] = bi
-        g_e = Ce
-        g_t = k2 * (1.0 + 2.0 * th * math.tan(th)) / Cf
-        b_e = -2.0 * e * Ce * Ce * (-th - Ae) - Ce * Ce + Cf * Ce
-        b_t = -Ce - s2 * (Ae - th) - Cf
-        # column i of J^T: (c, -s, 0), (s, c, 0), (0, 0, 1)
-        if i == 0:
-            j0, j1, j2 = c, -s, 0.0
-        elif i == 1:
-            j0, j1, j2 = s, c, 0.0
-        else:
-            j0, j1, j2 = 0.0, 0.0, 1.0
-        dG[0, i] = j0 * g_e
-        dG[1, i] = j1 * g_e
-        dG[2, i] = j2 * g_e
-        dG[0, 3 + i] = j0 * g_t
-        dG[1, 3 + i] = j1 * g_t
-        dG[2, 3 + i] = j2 * g_t
-        dbe[0, i] = -j0 * Ce
-        dbe[1, i] = -j1 * Ce
-        dbe[2, i] = -j2 * Ce
-        dbe[0, 3 + i] = -j0
-        dbe[1, 3 + i] = -j1
-        dbe[2, 3 + i] = -j2
-        dB[0, i] = j0 * b_e
-        dB[1, i] = j1 * b_e
-        dB[2, i] = j2 * b_e
-        dB[0, 3 + i] = j0 * b_t
-        dB[1, 3 + i] = j1 * b_t
-        dB[2, 3 + i] = j2 * b_t
-        # filter rows: d theta_i' / d e_i and d theta_i
-        jac[6 + i, i] = (Cf + k2) * Ce
-        jac[6 + i, 6 + i] = -s2 * (Ae - th) - Cf + k2
+    Ae, Ce, Cf, gi, ai, bi = law16_axis(e, th, vdi, adi, k2)
+    s2 = math.sin(2.0 * th)
+    gv[i] = gi
+    av[i] = ai
+    bv[i] = bi
+    g_e = Ce
+    g_t = k2 * (1.0 + 2.0 * th * math.tan(th)) / Cf
+    b_e = -2.0 * e * Ce * Ce * (-th - Ae) - Ce * Ce + Cf * Ce
+    b_t = -Ce - s2 * (Ae - th) - Cf
+    # column i of J^T: (c, -s, 0), (s, c, 0), (0, 0, 1)
+    if i == 0:
+        j0, j1, j2 = c, -s, 0.0
+    elif i == 1:
+        j0, j1, j2 = s, c, 0.0
+    else:
+        j0, j1, j2 = 0.0, 0.0, 1.0
+    dG[0, i] = j0 * g_e
+    dG[1, i] = j1 * g_e
+    dG[2, i] = j2 * g_e
+    dG[0, 3 + i] = j0 * g_t
+    dG[1, 3 + i] = j1 * g_t
+    dG[2, 3 + i] = j2 * g_t
+    dbe[0, i] = -j0 * Ce
+    dbe[1, i] = -j1 * Ce
+    dbe[2, i] = -j2 * Ce
+    dbe[0, 3 + i] = -j0
+    dbe[1, 3 + i] = -j1
+    dbe[2, 3 + i] = -j2
+    dB[0, i] = j0 * b_e
+    dB[1, i] = j1 * b_e
+    dB[2, i] = j2 * b_e
+    dB[0, 3 + i] = j0 * b_t
+    dB[1, 3 + i] = j1 * b_t
+    dB[2, 3 + i] = j2 * b_t
+    # filter rows: d theta_i' / d e_i and d theta_i
+    jac[6 + i, i] = (Cf + k2) * Ce
+    jac[6 + i, 6 + i] = -s2 * (Ae - th) - Cf + k2
+
+
+@njit(cache=True, inline="always")
+def _command_jacobian(p, c, s, gv, av, bv, dG, dbe, dB, K, dtau):
+    """``dtau/d(eta, theta)`` of law (16) into ``dtau`` (3 x 7), from the axes' partials.
+
+    ``K = dtau/dbeta = dC_c(beta)beta/dbeta + D_c - M_c (beta_3 S + (S beta) e_3^T)``
+    into ``K``; ``dtau = -dG - M_c dB + K dbeta`` for columns 0-5 (``e``, ``theta``),
+    column 6 the ``e_psi`` part of ``psi``, and column 2 also the rotation of ``G``,
+    ``beta`` and ``B`` by ``psi`` (``d(J^T w)/dpsi = [W_2, -W_1, 0]``).
+    """
     G0, G1 = earth_to_body(c, s, gv[0], gv[1])
     be0, be1 = earth_to_body(c, s, av[0], av[1])
     be2 = av[2]
@@ -374,14 +390,18 @@ def jacobian(
     dtau[0, 2] += -G1 - (p[P_MC] * B1 - p[P_MC + 1] * B0) + K[0, 0] * be1 - K[0, 1] * be0
     dtau[1, 2] += G0 - (p[P_MC + 3] * B1 - p[P_MC + 4] * B0) + K[1, 0] * be1 - K[1, 1] * be0
     dtau[2, 2] += -(p[P_MC + 6] * B1 - p[P_MC + 7] * B0) + K[2, 0] * be1 - K[2, 1] * be0
-    # d nu' / d(eta, theta) = M^{-1} dtau (plant's M)
+
+
+@njit(cache=True, inline="always")
+def _plant_jacobian(p, u, v, r, dtau, Q, jac):
+    """Rows 3-5 of the Jacobian: ``dnu'/d(eta, theta) = M^{-1} dtau`` and ``dnu'/dnu =
+    -M^{-1} (dC(nu)nu/dnu + D)`` (the plant's ``M``, ``D`` of eq (1); ``Q`` scratch)."""
     for a in range(3):
         for col in range(6):
             acc = 0.0
             for m in range(3):
                 acc += p[P_MINV + 3 * a + m] * dtau[m, col]
             jac[3 + a, col if col < 3 else col + 3] = acc
-    # d nu' / d nu = -M^{-1} (dC(nu)nu/dnu + D)  (plant's M and D)
     _coriolis_jacobian(p, P_M, u, v, r, Q)
     for a in range(3):
         for b in range(3):
@@ -389,7 +409,12 @@ def jacobian(
             for m in range(3):
                 acc -= p[P_MINV + 3 * a + m] * (Q[m, b] + p[P_D + 3 * m + b])
             jac[3 + a, 3 + b] = acc
-    # kinematics eta' = J(psi) nu, and the filter's k2 e' term
+
+
+@njit(cache=True, inline="always")
+def _kinematics_jacobian(c, s, u, v, k2, jac):
+    """The entries of the kinematics ``eta' = J(psi) nu`` (eq 1) and of the filter's
+    ``k2 e'`` term (12) in ``jac``: ``d/dpsi`` and ``d/dnu``."""
     xd, yd = body_to_earth(c, s, u, v)
     jac[0, 2] = -yd
     jac[1, 2] = xd
@@ -408,6 +433,50 @@ def jacobian(
 
 
 @njit(cache=True)
+def jacobian(
+    t: float, y: np.ndarray, p: np.ndarray, jac: np.ndarray, work: np.ndarray
+) -> None:
+    """Analytic Jacobian ``dF/dy`` (9, 9) of :func:`rhs`, into ``jac``.
+
+    The disturbance is additive in (1) and piecewise constant, so the
+    Jacobian does not depend on it.  ``work`` is scratch space of shape
+    :data:`N_WORK`.  (The Radau IIA integrator needs no ``dF/dt``, so none is
+    computed.)
+
+    Derivation: the chain rule through the body-frame form of the module
+    docstring.  ``e_i`` and ``theta_i`` enter ``g_i``, ``alpha_i`` and the
+    bracket ``b_i`` of axis ``i`` only (:func:`_law_axis_partials`); ``psi`` also
+    rotates every body-frame vector, ``d(J^T w)/dpsi = [W_2, -W_1, 0]`` for
+    ``W = J^T w``; the heading wrap is locally the identity.  With ``K =
+    dtau/dbeta = dC_c(beta)beta/dbeta + D_c - M_c (beta_3 S + (S beta) e_3^T)``,
+    ``dtau = -dG - M_c dB + K dbeta`` (:func:`_command_jacobian`) and ``dnu' =
+    M^{-1} dtau`` (:func:`_plant_jacobian`); the kinematics and the filter's
+    ``k2 e'`` term last (:func:`_kinematics_jacobian`).
+    """
+    k2 = p[P_K2]
+    psi = y[2]
+    c = math.cos(psi)
+    s = math.sin(psi)
+    dG = work[0:3]
+    dbe = work[3:6]
+    dB = work[6:9]
+    dtau = work[15:18]  # columns 0-5: d/d(eta, theta); column 6: the e_psi part of psi
+    gv = work[18]
+    av = work[19]
+    bv = work[20]
+    work[0:9, :] = 0.0
+    jac[:, :] = 0.0
+    r0, r1, r2, vd0, vd1, vd2, ad0, ad1, ad2 = reference_at(t, p, work[21])
+    _law_axis_partials(0, y[0] - r0, y[6], vd0, ad0, k2, c, s, jac, dG, dbe, dB, gv, av, bv)
+    _law_axis_partials(1, y[1] - r1, y[7], vd1, ad1, k2, c, s, jac, dG, dbe, dB, gv, av, bv)
+    _law_axis_partials(2, wrap_angle(psi - r2), y[8], vd2, ad2, k2, c, s, jac, dG, dbe, dB,
+                       gv, av, bv)
+    _command_jacobian(p, c, s, gv, av, bv, dG, dbe, dB, work[9:12], dtau)
+    _plant_jacobian(p, y[3], y[4], y[5], dtau, work[12:15], jac)
+    _kinematics_jacobian(c, s, y[3], y[4], k2, jac)
+
+
+@njit(cache=True)
 def controller_step(
     t: float, eta: np.ndarray, theta: np.ndarray, p: np.ndarray, tau: np.ndarray
 ) -> None:
@@ -416,9 +485,11 @@ def controller_step(
     Uses only the measured pose ``eta``, the filter variable ``theta = Atan f``
     and the reference at ``t``: no velocity (the output-feedback property).
     The same arithmetic as in :func:`rhs` (both inline :func:`_control_law`).
+    A tabulated reference is evaluated into a fresh scratch array.
     """
+    buf = np.empty(9) if math.isnan(p[P_C0]) else tau
     tau0, tau1, tau2 = _control_law(t, eta[0], eta[1], eta[2], theta[0], theta[1], theta[2],
-                                    p)[:3]
+                                    p, buf)[:3]
     tau[0] = tau0
     tau[1] = tau1
     tau[2] = tau2
@@ -553,22 +624,23 @@ def _event(t, y, p, bound, which) -> float:
     """Event function ``which`` of :mod:`shiptrack.sim.continuous`: 0 singular, 1 diverged."""
     if which == 0:
         return (_HALF_PI - SINGULAR_MARGIN) - max(abs(y[6]), abs(y[7]), abs(y[8]))
-    ex = abs(y[0] - reference_position(t, p[P_C0], p[P_C1], p[P_AMP], p[P_OMEGA], p[P_PHASE]))
-    ey = abs(y[1] - reference_position(t, p[P_C0 + 1], p[P_C1 + 1], p[P_AMP + 1],
-                                       p[P_OMEGA + 1], p[P_PHASE + 1]))
-    return bound - max(ex, ey)
+    r0, r1, _ = _reference_pose(t, p)
+    return bound - max(abs(y[0] - r0), abs(y[1] - r1))
 
 
 @njit(cache=True)
 def _track(t, y, p, err_max) -> None:
     """Update the running maxima of ``|e_i|`` (heading wrapped) with the sample ``(t, y)``."""
-    for i in range(3):
-        e = y[i] - reference_position(t, p[P_C0 + i], p[P_C1 + i], p[P_AMP + i],
-                                     p[P_OMEGA + i], p[P_PHASE + i])
-        if i == 2:
-            e = wrap_angle(e)
-        if abs(e) > err_max[i]:
-            err_max[i] = abs(e)
+    r0, r1, r2 = _reference_pose(t, p)
+    e0 = abs(y[0] - r0)
+    e1 = abs(y[1] - r1)
+    e2 = abs(wrap_angle(y[2] - r2))
+    if e0 > err_max[0]:
+        err_max[0] = e0
+    if e1 > err_max[1]:
+        err_max[1] = e1
+    if e2 > err_max[2]:
+        err_max[2] = e2
 
 
 # ---- the steps of integrate ------------------------------------------------
@@ -1172,6 +1244,220 @@ def _all_finite(y):
     return True
 
 
+@njit(cache=True, inline="always")
+def _first_sample(t, y, grid, out_t, out_y, track, t_stat, p, err_max):
+    """Write the state at ``t = breaks[0]`` as sample 0; return the first grid index after it."""
+    out_t[0] = t
+    for i in range(N_STATE):
+        out_y[0, i] = y[i]
+    if track and t >= t_stat:
+        _track(t, y, p, err_max)
+    m = grid.shape[0]
+    gi = 0
+    while gi < m and grid[gi] <= t:
+        gi += 1
+    return gi
+
+
+@njit(cache=True, inline="always")
+def _next_segment(seg, t, y, p, breaks, forces, f, stats):
+    """Load disturbance segment ``seg + 1`` at ``t``; ``f = F(t, y)`` with its force
+    unless the segment is empty.  Returns ``(seg + 1, its end, its force)``."""
+    seg += 1
+    t_end_seg = breaks[seg + 1]
+    tau_w = forces[seg]
+    stats[S_NSEG] += 1
+    if t_end_seg > t:
+        rhs(t, y, p, tau_w, f)
+        stats[S_NFEV] += 1
+    return seg, t_end_seg, tau_w
+
+
+@njit(cache=True, inline="always")
+def _bounded_step(t, h_abs, h_old, max_step):
+    """The step size proposal clamped to ``[min_step, max_step]``.
+
+    ``min_step`` is ten ulps of ``t``.  A clamped proposal forgets the last step
+    (``h_old = -1``: no predictive control on the next one).
+
+    Returns
+    -------
+    h_abs, h_old, min_step : float
+    """
+    min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
+    if h_abs > max_step:
+        h_abs = max_step
+        h_old = -1.0
+    elif h_abs < min_step:
+        h_abs = min_step
+        h_old = -1.0
+    return h_abs, h_old, min_step
+
+
+@njit(cache=True, inline="always")
+def _attempt_step(t, y, p, tau_w, t_end_seg, carry, tols, y_new, y_old, f, ytmp, ftmp, scale,
+                  err_v, Z, W, F, Qd, J, jwork, LUr, pivr, LUc, pivc, wr, wc, stats):
+    """One step from ``t``, retried with smaller steps until it is accepted or fails.
+
+    ``carry`` is the integrator's state from the last step, ``(h_abs, h_old, err_old,
+    faccon, have_sol, h_sol, lu_ok, h_lu, current_jac, min_step)``, and ``tols`` is
+    ``(rtol, atol, newton_tol)`` (tuples: CPython passes a call of more than 30
+    arguments as ``*args``, which numba cannot inline).
+
+    Each try: the step clipped to the next breakpoint (:func:`_clip_to_breakpoint`);
+    the Newton start (:func:`_newton_start`); the iteration matrices, factorised when
+    ``h`` or ``J`` changed (:func:`_factor_iteration_matrices`); the simplified Newton
+    iteration (:func:`_newton_iteration`), repeated once with a fresh Jacobian when it
+    fails (then ``h`` is halved); the error estimate (:func:`_error_estimate`, refined
+    after a rejection, :func:`_refined_error_estimate`); a rejection shrinks ``h``
+    (:func:`_rejected_step_size`).  The new state is left in ``y_new``, the stages in
+    ``Z``.
+
+    Returns
+    -------
+    tuple
+        ``(failed, rejected, clipped, h_want, h, t_new, n_iter, rate, err, safety,
+        faccon, lu_ok, h_lu, current_jac)``: ``failed`` when ``h`` fell below
+        ``min_step``; ``h_want`` the step before the clip to a breakpoint; ``h`` the
+        step taken, to ``t_new``; the Newton iterations and contraction rate, the
+        error norm and the safety factor of the accepted try; the LU and Jacobian
+        state to carry on.
+    """
+    n = N_STATE
+    h_abs, h_old, err_old, faccon, have_sol, h_sol, lu_ok, h_lu, current_jac, min_step = carry
+    rtol, atol, newton_tol = tols
+    rejected = False
+    failed = False
+    clipped = False
+    h_want = h_abs
+    n_iter = 0
+    rate = 0.0
+    err = 0.0
+    h = h_abs
+    t_new = t
+    safety = 0.9
+    while True:
+        if h_abs < min_step:
+            failed = True
+            break
+        h_want = h_abs
+        t_new, h, clipped = _clip_to_breakpoint(t, h_abs, t_end_seg)
+        h_abs = h
+        stats[S_NSTEP] += 1
+        for i in range(n):
+            scale[i] = atol + abs(y[i]) * rtol
+        faccon = max(faccon, _EPS) ** 0.8
+        # stages: simplified Newton; once more with a fresh Jacobian if it fails
+        converged = False
+        while True:
+            _newton_start(have_sol, h, h_sol, y, y_old, Qd, Z)
+            if not lu_ok or h != h_lu:
+                stats[S_NLU] += 1
+                lu_ok = _factor_iteration_matrices(h, J, LUr, pivr, LUc, pivc)
+                if not lu_ok:
+                    break
+                h_lu = h
+            converged, n_iter, rate, faccon = _newton_iteration(
+                t, y, h, p, tau_w, LUr, pivr, LUc, pivc, scale, newton_tol, faccon,
+                Z, W, F, ytmp, wr, wc, stats,
+            )
+            if converged or current_jac:
+                break
+            jacobian(t, y, p, J, jwork)
+            stats[S_NJEV] += 1
+            current_jac = True
+            lu_ok = False
+        if not converged:
+            h_abs = 0.5 * h
+            lu_ok = False
+            faccon = 1.0
+            stats[S_NREJECT] += 1
+            continue
+        # the method is stiffly accurate: the last stage is the new state
+        for i in range(n):
+            y_new[i] = y[i] + Z[2, i]
+        err = _error_estimate(y, y_new, Z, f, h, LUr, pivr, rtol, atol, err_v, ftmp, scale)
+        if rejected and err > 1.0:
+            err = _refined_error_estimate(t, y, p, tau_w, LUr, pivr, err_v, ftmp, scale,
+                                          ytmp, stats)
+        safety = 0.9 * (2 * _NEWTON_MAXITER + 1) / (2 * _NEWTON_MAXITER + n_iter)
+        if err > 1.0 or not math.isfinite(err):
+            h_abs = _rejected_step_size(err, err_old, h, h_old, safety)
+            rejected = True
+            stats[S_NREJECT] += 1
+            continue
+        break
+    return (failed, rejected, clipped, h_want, h, t_new, n_iter, rate, err, safety, faccon,
+            lu_ok, h_lu, current_jac)
+
+
+@njit(cache=True, inline="always")
+def _accept_step(t_new, h, h_want, err, err_old, h_old, safety, rejected, clipped, n_iter,
+                 rate, y, y_new, y_old, Z, Qd, p, tau_w, f, J, jwork, stats):
+    """Take the accepted step to ``t_new``: the next step size, the new state and its
+    derivative, and a fresh Jacobian when Newton contracted slowly.
+
+    The next ``h`` from :func:`_accepted_step_factor`; a step clipped to a breakpoint
+    keeps the size from before the clip and forgets the step (no predictive control).
+    :func:`_store_step` moves ``y`` to ``y_old`` and ``y_new`` to ``y`` and keeps the
+    collocation polynomial in ``Qd``.
+
+    Returns
+    -------
+    h_next, h_old, err_old : float
+        The next proposal and the step and error of the predictive controller.
+    recompute_jac : bool
+        Whether ``J`` was recomputed at the new state.
+    """
+    stats[S_NACCEPT] += 1
+    recompute_jac = n_iter > 2 and rate > _THET
+    h_next = h * _accepted_step_factor(err, err_old, h, h_old, safety, rejected,
+                                       recompute_jac)
+    if clipped:
+        # landed on a breakpoint: go on with the step size from before the clip
+        h_next = max(h_next, h_want)
+        h_old = -1.0
+    else:
+        h_old = h
+        err_old = max(err, 1e-2)
+    _store_step(y, y_new, y_old, Z, Qd)
+    rhs(t_new, y, p, tau_w, f)
+    stats[S_NFEV] += 1
+    if recompute_jac:
+        jacobian(t_new, y, p, J, jwork)
+        stats[S_NJEV] += 1
+    return h_next, h_old, err_old, recompute_jac
+
+
+@njit(cache=True, inline="always")
+def _step_back(t_old, y, y_old, p, tau_w, f, stats):
+    """Return to the start of the last step (``y = y_old``, ``f = F(t_old, y)``), to
+    redo it with smaller steps before an event ends the run."""
+    for i in range(N_STATE):
+        y[i] = y_old[i]
+    rhs(t_old, y, p, tau_w, f)
+    stats[S_NFEV] += 1
+
+
+@njit(cache=True, inline="always")
+def _finish(status, t, y, k_out, store, out_t, out_y, stats, stats_out, err_max, err_out):
+    """Close a run: after a solver failure the last good state as the final sample; the
+    counters and error maxima written to the caller's arrays once (:func:`integrate`)."""
+    if status == STATUS_SOLVER_FAILED and math.isfinite(t):
+        row = k_out if store else 0
+        if not (store and out_t[k_out - 1] == t):
+            out_t[row] = t
+            for i in range(N_STATE):
+                out_y[row, i] = y[i]
+            k_out += 1
+    stats[S_NOUT] = k_out if store else 1
+    for i in range(N_STATS - 1):
+        stats_out[i] += stats[i]
+    stats_out[S_NOUT] = stats[S_NOUT]
+    for i in range(3):
+        err_out[i] = err_max[i]
+
+
 @njit(cache=True)
 def integrate(y0, p, breaks, forces, n_seg, grid, opts, out_t, out_y, stats_out, err_out,
               store) -> int:
@@ -1181,12 +1467,10 @@ def integrate(y0, p, breaks, forces, n_seg, grid, opts, out_t, out_y, stats_out,
     ----------
     y0 : ndarray (9,)
         Initial state ``[eta, nu, theta]``.
-    p : ndarray (N_PARAMS,)
+    p : ndarray (N_PARAMS + table,)
         Packed parameters (:mod:`shiptrack.sim.compiled.kernels`).
-    breaks : ndarray (>= n_seg + 1,)
-        Disturbance breakpoints, s, increasing.
-    forces : ndarray (>= n_seg, 3)
-        Body-frame force on each segment.
+    breaks, forces : ndarray (>= n_seg + 1,), (>= n_seg, 3)
+        Disturbance breakpoints, s, increasing, and the body-frame force on each segment.
     n_seg : int
         Number of segments used (the arrays may be padded).
     grid : ndarray (m,)
@@ -1214,242 +1498,89 @@ def integrate(y0, p, breaks, forces, n_seg, grid, opts, out_t, out_y, stats_out,
 
     Notes
     -----
-    One step (Hairer and Wanner II, sec. IV.8), each part an inlined helper:
-    the step clipped to the next disturbance breakpoint
-    (:func:`_clip_to_breakpoint`); the Newton start from the last collocation
-    polynomial (:func:`_newton_start`); the iteration matrices, factorised
-    when ``h`` or ``J`` changed (:func:`_factor_iteration_matrices`); the
-    simplified Newton iteration (:func:`_newton_iteration`), repeated once
-    with a fresh Jacobian when it fails; the error estimate
-    (:func:`_error_estimate`, :func:`_refined_error_estimate`); rejection
-    (:func:`_rejected_step_size`) or acceptance (:func:`_store_step`,
-    :func:`_accepted_step_factor`); the terminal events
-    (:func:`_first_event`), confirmed with smaller steps; the samples on the
-    output grid and at an event (:func:`_sample_grid`, :func:`_sample_event`).
+    One step (Hairer and Wanner II, sec. IV.8), each part an inlined helper: the
+    step size bounded (:func:`_bounded_step`), tried and retried until accepted
+    (:func:`_attempt_step`), taken (:func:`_accept_step`); the terminal events
+    (:func:`_first_event`), confirmed with smaller steps (:func:`_step_back`); the
+    samples on the output grid and at an event (:func:`_sample_grid`,
+    :func:`_sample_event`).
     """
     n = N_STATE
     # RADAU5 maps the user tolerances onto its third-order error estimate
     rtol = 0.1 * opts[O_RTOL] ** (2.0 / 3.0)
     atol = rtol * opts[O_ATOL] / opts[O_RTOL]
-    max_step = opts[O_MAX_STEP]
     bound = opts[O_BOUND]
-    max_steps = int(opts[O_MAX_STEPS])
     t_stat = opts[O_T_STAT]
     track = t_stat < math.inf
     newton_tol = max(10.0 * _EPS / rtol, min(0.03, math.sqrt(rtol)))
-
     # counters and maxima are kept locally and written once at the end: in a
     # parallel batch, neighbouring runs' output rows share cache lines
     stats = np.zeros(N_STATS, dtype=np.int64)
     err_max = err_out.copy()
     y = y0.copy()
-    y_new = np.empty(n)
-    y_old = np.empty(n)
-    f = np.empty(n)
-    ytmp = np.empty(n)
-    ftmp = np.empty(n)
-    scale = np.empty(n)
-    err_v = np.empty(n)
-    Z = np.zeros((3, n))
-    W = np.empty((3, n))
-    F = np.empty((3, n))
-    Qd = np.zeros((n, 3))
-    J = np.empty((n, n))
-    jwork = np.empty(N_WORK)
-    LUr = np.empty((n, n))
-    LUc = np.empty((n, n), dtype=np.complex128)
-    pivr = np.empty(n, dtype=np.int64)
-    pivc = np.empty(n, dtype=np.int64)
-    wr = np.empty(n)
-    wc = np.empty(n, dtype=np.complex128)
+    y_new, y_old, f, ytmp = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    ftmp, scale, err_v, wr = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    Z, W, F, Qd = np.zeros((3, n)), np.empty((3, n)), np.empty((3, n)), np.zeros((n, 3))
+    J, jwork, LUr = np.empty((n, n)), np.empty(N_WORK), np.empty((n, n))
+    LUc, wc = np.empty((n, n), dtype=np.complex128), np.empty(n, dtype=np.complex128)
+    pivr, pivc = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
 
-    seg = 0
-    t = breaks[0]
-    t_end_seg = breaks[1]
-    tau_w = forces[0]
+    seg, t, t_end_seg, tau_w = 0, breaks[0], breaks[1], forces[0]
     stats[S_NSEG] += 1
     rhs(t, y, p, tau_w, f)
-    stats[S_NFEV] += 1
     jacobian(t, y, p, J, jwork)
+    stats[S_NFEV] += 1
     stats[S_NJEV] += 1
-    current_jac = True
-
-    # first sample
-    out_t[0] = t
-    for i in range(n):
-        out_y[0, i] = y[i]
-    k_out = 1
-    if track and t >= t_stat:
-        _track(t, y, p, err_max)
-    m = grid.shape[0]
-    gi = 0
-    while gi < m and grid[gi] <= t:
-        gi += 1
-
+    gi = _first_sample(t, y, grid, out_t, out_y, track, t_stat, p, err_max)
+    k_out, m = 1, grid.shape[0]
     h_abs = opts[O_FIRST_STEP]
     if h_abs <= 0.0:
         h_abs = _initial_step(t, y, f, p, tau_w, rtol, atol, ytmp, ftmp, stats)
-
-    h_old = -1.0
-    err_old = -1.0
-    faccon = 1.0
-    have_sol = False
     if _event(t, y, p, bound, 1) < 0.0:
         # as shiptrack.sim.continuous: an initial position error beyond the bound ends the run
-        t_end_seg = t
-        n_seg = 0
-    h_sol = 1.0
-    t_old = t
-    lu_ok = False
-    h_lu = 0.0
+        t_end_seg, n_seg = t, 0
     status = STATUS_OK if n_seg > 0 else STATUS_DIVERGED
-    n_confirm = 0
-    t_confirm = -math.inf
-    min_step = 0.0
+    h_old, err_old, faccon, h_sol, t_old, h_lu, t_confirm = -1.0, -1.0, 1.0, 1.0, t, 0.0, -math.inf
+    have_sol, lu_ok, current_jac, n_confirm = False, False, True, 0
 
     while status == STATUS_OK:
-        # ---- segments: a step never crosses a breakpoint ------------------------
-        if t >= t_end_seg:
+        if t >= t_end_seg:  # segments: a step never crosses a breakpoint
             if seg >= n_seg - 1:
                 break
-            seg += 1
-            t_end_seg = breaks[seg + 1]
-            tau_w = forces[seg]
-            stats[S_NSEG] += 1
+            seg, t_end_seg, tau_w = _next_segment(seg, t, y, p, breaks, forces, f, stats)
             if t_end_seg <= t:
                 continue
-            rhs(t, y, p, tau_w, f)
-            stats[S_NFEV] += 1
-        if stats[S_NSTEP] >= max_steps:
+        if stats[S_NSTEP] >= opts[O_MAX_STEPS]:
             status = STATUS_SOLVER_FAILED
             break
-
-        # ---- one step, with rejections ---------------------------------------
-        min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
-        if h_abs > max_step:
-            h_abs = max_step
-            h_old = -1.0
-        elif h_abs < min_step:
-            h_abs = min_step
-            h_old = -1.0
-        rejected = False
-        failed = False
-        clipped = False
-        h_want = h_abs
-        n_iter = 0
-        rate = 0.0
-        err = 0.0
-        h = h_abs
-        t_new = t
-        safety = 0.9
-        while True:
-            if h_abs < min_step:
-                failed = True
-                break
-            h_want = h_abs
-            t_new, h, clipped = _clip_to_breakpoint(t, h_abs, t_end_seg)
-            h_abs = h
-            stats[S_NSTEP] += 1
-            for i in range(n):
-                scale[i] = atol + abs(y[i]) * rtol
-            faccon = max(faccon, _EPS) ** 0.8
-            # stages: simplified Newton; once more with a fresh Jacobian if it fails
-            converged = False
-            while True:
-                _newton_start(have_sol, h, h_sol, y, y_old, Qd, Z)
-                if not lu_ok or h != h_lu:
-                    stats[S_NLU] += 1
-                    lu_ok = _factor_iteration_matrices(h, J, LUr, pivr, LUc, pivc)
-                    if not lu_ok:
-                        break
-                    h_lu = h
-                converged, n_iter, rate, faccon = _newton_iteration(
-                    t, y, h, p, tau_w, LUr, pivr, LUc, pivc, scale, newton_tol, faccon,
-                    Z, W, F, ytmp, wr, wc, stats,
-                )
-                if converged or current_jac:
-                    break
-                jacobian(t, y, p, J, jwork)
-                stats[S_NJEV] += 1
-                current_jac = True
-                lu_ok = False
-            if not converged:
-                h_abs = 0.5 * h
-                lu_ok = False
-                faccon = 1.0
-                stats[S_NREJECT] += 1
-                continue
-            # the method is stiffly accurate: the last stage is the new state
-            for i in range(n):
-                y_new[i] = y[i] + Z[2, i]
-            err = _error_estimate(y, y_new, Z, f, h, LUr, pivr, rtol, atol, err_v, ftmp, scale)
-            if rejected and err > 1.0:
-                err = _refined_error_estimate(t, y, p, tau_w, LUr, pivr, err_v, ftmp, scale,
-                                              ytmp, stats)
-            safety = 0.9 * (2 * _NEWTON_MAXITER + 1) / (2 * _NEWTON_MAXITER + n_iter)
-            if err > 1.0 or not math.isfinite(err):
-                h_abs = _rejected_step_size(err, err_old, h, h_old, safety)
-                rejected = True
-                stats[S_NREJECT] += 1
-                continue
-            break
+        h_abs, h_old, min_step = _bounded_step(t, h_abs, h_old, opts[O_MAX_STEP])
+        (failed, rejected, clipped, h_want, h, t_new, n_iter, rate, err, safety, faccon,
+         lu_ok, h_lu, current_jac) = _attempt_step(
+            t, y, p, tau_w, t_end_seg, (h_abs, h_old, err_old, faccon, have_sol, h_sol, lu_ok,
+                                        h_lu, current_jac, min_step), (rtol, atol, newton_tol),
+            y_new, y_old, f, ytmp, ftmp, scale, err_v, Z, W, F, Qd, J, jwork, LUr, pivr, LUc,
+            pivc, wr, wc, stats)
         if failed:
             status = STATUS_SOLVER_FAILED
             break
-
-        # ---- accepted ---------------------------------------------------------
-        stats[S_NACCEPT] += 1
-        recompute_jac = n_iter > 2 and rate > _THET
-        h_next = h * _accepted_step_factor(err, err_old, h, h_old, safety, rejected,
-                                           recompute_jac)
-        if clipped:
-            # landed on a breakpoint: go on with the step size from before the clip
-            h_next = max(h_next, h_want)
-            h_old = -1.0
-        else:
-            h_old = h
-            err_old = max(err, 1e-2)
-        t_old = t
-        _store_step(y, y_new, y_old, Z, Qd)
-        h_sol = h
-        have_sol = True
-        t = t_new
-        rhs(t, y, p, tau_w, f)
-        stats[S_NFEV] += 1
-        if recompute_jac:
-            jacobian(t, y, p, J, jwork)
-            stats[S_NJEV] += 1
-            current_jac = True
-            lu_ok = False
-        else:
-            current_jac = False
-        h_abs = h_next
-
-        # ---- events -------------------------------------------------------------
-        which = -1
-        t_ev = math.inf
+        t_old, t, h_sol, have_sol = t, t_new, h, True
+        h_abs, h_old, err_old, current_jac = _accept_step(
+            t_new, h, h_want, err, err_old, h_old, safety, rejected, clipped, n_iter, rate,
+            y, y_new, y_old, Z, Qd, p, tau_w, f, J, jwork, stats)
+        lu_ok = lu_ok and not current_jac
+        # events, each confirmed with smaller steps before it ends the run: a large
+        # step through a stiff transient can overshoot |theta| -> pi/2
+        which, t_ev = -1, math.inf
         if _fired(_event(t, y, p, bound, 0)) or _fired(_event(t, y, p, bound, 1)):
             which, t_ev = _first_event(t, y, t_old, h, y_old, Qd, p, bound, ytmp)
         if which >= 0 and n_confirm < _CONFIRM_RETRIES and h > 1e3 * min_step:
-            # confirm an event with smaller steps before ending the run: a large
-            # step through a stiff transient can overshoot |theta| -> pi/2
-            n_confirm += 1
-            t_confirm = t_ev
-            t = t_old
-            for i in range(n):
-                y[i] = y_old[i]
-            rhs(t, y, p, tau_w, f)
-            stats[S_NFEV] += 1
-            have_sol = False
-            lu_ok = False
-            current_jac = False
-            h_old = -1.0
-            h_abs = 0.1 * h
+            n_confirm, t_confirm, t = n_confirm + 1, t_ev, t_old
+            _step_back(t, y, y_old, p, tau_w, f, stats)
+            have_sol, lu_ok, current_jac, h_old, h_abs = False, False, False, -1.0, 0.1 * h
             continue
         if which < 0 and t > t_confirm:
             n_confirm = 0
-
-        # ---- outputs ------------------------------------------------------------
+        # outputs
         t_lim = t if which < 0 else t_ev
         if gi < m and grid[gi] <= t_lim:
             gi, k_out = _sample_grid(t_lim, t, t_old, h, y, y_old, Qd, grid, gi, out_t, out_y,
@@ -1465,21 +1596,7 @@ def integrate(y0, p, breaks, forces, n_seg, grid, opts, out_t, out_y, stats_out,
                 y[i] = y_old[i]
             status = STATUS_SOLVER_FAILED
             break
-
-    if status == STATUS_SOLVER_FAILED and math.isfinite(t):
-        # the last good state as the final sample
-        row = k_out if store else 0
-        if not (store and out_t[k_out - 1] == t):
-            out_t[row] = t
-            for i in range(n):
-                out_y[row, i] = y[i]
-            k_out += 1
-    stats[S_NOUT] = k_out if store else 1
-    for i in range(N_STATS - 1):
-        stats_out[i] += stats[i]
-    stats_out[S_NOUT] = stats[S_NOUT]
-    for i in range(3):
-        err_out[i] = err_max[i]
+    _finish(status, t, y, k_out, store, out_t, out_y, stats, stats_out, err_max, err_out)
     return status
 
 

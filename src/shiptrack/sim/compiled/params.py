@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from shiptrack.world.mission import Tabulated
 from shiptrack.world.reference import Line, Reference, Sinusoid
 
 if TYPE_CHECKING:
@@ -18,8 +19,8 @@ if TYPE_CHECKING:
     from shiptrack.sim.problem import Problem
 
 __all__ = [
-    "pack_params", "pack_reference", "initial_state", "pack_options", "scenario_arrays",
-    "N_OPTIONS", "N_PARAMS",
+    "pack_params", "pack_reference", "reference_table_numbers", "initial_state",
+    "pack_options", "scenario_arrays", "N_OPTIONS", "N_PARAMS",
 ]
 
 Array = NDArray[np.float64]
@@ -36,15 +37,36 @@ N_OPTIONS = 7
 MAX_STEPS = 10_000_000
 
 
-def pack_reference(reference: Reference, out: Array) -> None:
-    """Write ``eta_d = c0 + c1 t + a sin(omega t + phase)`` coefficients into ``out``.
+def reference_table_numbers(ref: Tabulated) -> Array:
+    """The table of a ``Tabulated`` reference as
+    :func:`shiptrack.sim.compiled.equations.reference_table` reads it: its ``n`` times,
+    then its interpolant's coefficients ``(n - 1, 6, 3)``, flattened (row-major)."""
+    return np.concatenate((np.asarray(ref.t, dtype=float),
+                           np.asarray(ref._coef, dtype=float).ravel()))
+
+
+def pack_reference(reference: Reference, out: Array) -> Array:
+    """Write the reference's numbers into ``out[P_C0:P_PHASE + 3]``; return its table.
+
+    A :class:`Sinusoid` or :class:`Line`: the coefficients of ``eta_d = c0 + c1 t +
+    a sin(omega t + phase)`` per axis, and an empty table.  A
+    :class:`~shiptrack.world.mission.Tabulated` reference (a mission; by exact type):
+    ``[NaN, N_PARAMS, n]`` at ``P_C0`` (the marker, where its table starts in ``p``, its
+    number of nodes), zeros in the other slots, and the table of
+    :func:`reference_table_numbers`, which :func:`pack_params` appends after
+    ``N_PARAMS`` (:func:`shiptrack.sim.compiled.kernels.reference9` reads it).
 
     Raises
     ------
     TypeError
-        For a reference other than :class:`Sinusoid` or :class:`Line` (the
-        compiled path supports only these closed forms).
+        For another reference (the compiled path evaluates only these).
     """
+    if type(reference) is Tabulated:
+        out[_P_C0:_P_PHASE + 3] = 0.0
+        out[_P_C0] = math.nan
+        out[_P_C0 + 1] = float(N_PARAMS)
+        out[_P_C0 + 2] = float(reference.t.size)
+        return reference_table_numbers(reference)
     if isinstance(reference, Sinusoid):
         out[_P_C0:_P_C0 + 3] = reference.offset
         out[_P_C1:_P_C1 + 3] = 0.0
@@ -57,8 +79,10 @@ def pack_reference(reference: Reference, out: Array) -> None:
         out[_P_AMP:_P_PHASE + 3] = 0.0
     else:
         raise TypeError(
-            f"the fast path supports Sinusoid and Line references, got {type(reference).__name__}"
+            "the fast path supports Sinusoid, Line and Tabulated references, got "
+            f"{type(reference).__name__}"
         )
+    return np.zeros(0)
 
 
 def pack_params(
@@ -71,11 +95,18 @@ def pack_params(
     vessel : Vessel
         The plant of eq (1).
     reference : Reference
-        A :class:`Sinusoid` or :class:`Line`.
+        A :class:`Sinusoid`, :class:`Line` or
+        :class:`~shiptrack.world.mission.Tabulated`.
     k2 : float
         Gain of eq (17).
     model : Vessel, optional
         The controller's model of the vessel; defaults to ``vessel``.
+
+    Returns
+    -------
+    ndarray
+        ``N_PARAMS`` numbers, then a tabulated reference's table (none for the closed
+        forms): length ``N_PARAMS`` plus :func:`reference_table_numbers`' length.
     """
     model = vessel if model is None else model
     p = np.zeros(N_PARAMS)
@@ -85,8 +116,8 @@ def pack_params(
     p[_P_MINV:_P_MINV + 9] = np.asarray(vessel.M_inv, dtype=float).ravel()
     p[_P_D:_P_D + 9] = np.asarray(vessel.D, dtype=float).ravel()
     p[_P_K2] = float(k2)
-    pack_reference(reference, p)
-    return p
+    table = pack_reference(reference, p)
+    return np.concatenate((p, table)) if table.size else p
 
 
 def initial_state(eta0: Array, nu0: Array) -> Array:

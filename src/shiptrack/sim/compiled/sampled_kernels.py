@@ -127,8 +127,10 @@ from shiptrack.sim.compiled.equations import (
     earth_to_body,
     plant_acceleration_body,
     reference_axis,
+    reference_table,
     wrap_angle,
 )
+from shiptrack.sim.compiled.params import reference_table_numbers
 
 # -- status and end codes ------------------------------------------------------------
 
@@ -347,47 +349,6 @@ def sincos(x: float) -> tuple[float, float]:
     s = -s if (q & 2) == 2 else s
     c = -c if ((q + 1) & 2) == 2 else c
     return s, c
-
-
-@njit(cache=True)
-def reference_table(t: float, par: np.ndarray, o: int, n: int, out: np.ndarray) -> None:
-    """A :class:`~shiptrack.world.mission.Tabulated` reference at ``t`` into ``out`` (as
-    :func:`reference`): the table of ``n`` nodes at ``par[o:]`` (times ``t_0..t_n-1``,
-    then the interpolant's coefficients ``c[k, j, axis]``, ``(n - 1) x 6 x 3``, row-major).
-
-    The same arithmetic, in the same order, as ``Tabulated.evaluate_many``: the interval
-    ``k`` of ``searchsorted(t_i, t, "right") - 1`` clipped to ``[0, n - 2]`` (binary
-    search), ``tau = clip((t - t_k) / h, 0, 1)``, the polynomial ``sum_j c_j tau^j`` and
-    its first two derivatives by Horner's rule, divided by ``h`` and ``h^2``; outside
-    ``[t_0, t_n-1]`` the end pose at rest.
-    """
-    lo = 0
-    hi = n
-    while lo < hi:  # the first node later than t
-        mid = (lo + hi) // 2
-        if par[o + mid] <= t:
-            lo = mid + 1
-        else:
-            hi = mid
-    k = min(max(lo - 1, 0), n - 2)
-    tk = par[o + k]
-    h = par[o + k + 1] - tk
-    tau = min(max((t - tk) / h, 0.0), 1.0)
-    outside = t < par[o] or t > par[o + n - 1]
-    c = o + n + 18 * k
-    for i in range(3):
-        p = par[c + 15 + i]
-        for j in range(4, -1, -1):
-            p = p * tau + par[c + 3 * j + i]
-        dp = 5 * par[c + 15 + i]
-        for j in range(4, 0, -1):
-            dp = dp * tau + j * par[c + 3 * j + i]
-        ddp = 20 * par[c + 15 + i]
-        for j in range(4, 1, -1):
-            ddp = ddp * tau + j * (j - 1) * par[c + 3 * j + i]
-        out[i] = p
-        out[3 + i] = 0.0 if outside else dp / h
-        out[6 + i] = 0.0 if outside else ddp / (h * h)
 
 
 @njit(cache=True)
@@ -1084,13 +1045,6 @@ def reference_params(ref: object) -> np.ndarray:
         return np.concatenate((ref.start, ref.velocity, np.zeros(9)))
     raise TypeError(f"the compiled loop evaluates Sinusoid, Line and Tabulated references, "
                     f"got {type(ref).__name__} (a Tabulated one: reference_pack)")
-
-
-def reference_table_numbers(ref: Any) -> np.ndarray:
-    """The table of a ``Tabulated`` reference as :func:`reference_table` reads it: its
-    ``n`` times, then its interpolant's coefficients ``(n - 1, 6, 3)``, flattened."""
-    return np.concatenate((np.asarray(ref.t, dtype=float),
-                           np.asarray(ref._coef, dtype=float).ravel()))
 
 
 def reference_pack(ref: object, at: int) -> tuple[np.ndarray, np.ndarray]:
