@@ -15,8 +15,6 @@ Jacobian, controller step on a table) are checked against the readable forms in
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
@@ -95,11 +93,15 @@ def test_a_continuous_mission_runs_compiled_as_it_runs_readable(runs):
     assert np.abs(ref.e[ref.t > 10.0]).max() < 1e-3
 
 
-def test_engine_fast_runs_a_continuous_mission(runs):
-    """``simulation.engine = "fast"`` on a continuous-loop mission runs the compiled loop
-    (it used to be refused), giving the compiled run."""
-    sc, fast, _ = runs
-    sc = dataclasses.replace(sc, options=dataclasses.replace(sc.options, engine="fast"))
+def test_engine_fast_runs_a_continuous_mission(tmp_path, runs):
+    """``simulation.engine = "fast"`` on a continuous-loop mission loads (it used to be
+    exit 2 naming simulation.engine) and runs the compiled loop, giving the compiled run."""
+    _, fast, _ = runs
+    path = tmp_path / "l.toml"
+    path.write_text(MISSION.format(waypoints="[[0.0, 0.0], [60.0, 0.0], [60.0, 40.0]]",
+                                   speed=2.0, t_final=60.0))
+    sc = load_scenario(str(path), ['simulation.engine="fast"'])
+    assert sc.options.engine == "fast"
     got = simulate(sc)
     assert got.stats["method"] == "radau5-compiled"
     np.testing.assert_array_equal(got.eta, fast.eta)
@@ -130,3 +132,20 @@ def test_a_batch_of_two_missions_gives_each_run_its_own_result(tmp_path, runs):
         np.testing.assert_allclose(run.eta_d, sc.reference.evaluate_many(run.t)[0],
                                    rtol=1e-12, atol=1e-12)
         assert np.abs(run.e[run.t > 10.0]).max() < 1e-2
+
+
+def test_no_function_of_the_compiled_continuous_loop_is_longer_than_150_lines():
+    """``kernels.py`` reads as its algorithm: ``integrate`` and ``jacobian`` are split into
+    named helper kernels, none over 150 lines (decorators counted, as
+    ``tests/test_compiled_blocks.py`` counts the sampled loop's)."""
+    import ast
+    from pathlib import Path
+
+    path = Path(K.__file__)
+    lengths = {}
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.FunctionDef):
+            first = min([node.lineno] + [d.lineno for d in node.decorator_list])
+            lengths[node.name] = node.end_lineno - first + 1
+    assert {"integrate", "jacobian", "_attempt_step", "_law_axis_partials"} <= set(lengths)
+    assert max(lengths.values()) <= 150, sorted(lengths.items(), key=lambda kv: -kv[1])[:3]

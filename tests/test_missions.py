@@ -257,7 +257,8 @@ MISSION = {
     ({"mission.waypoints": [[0.0, 0.0, 1.0], [5.0, 0.0, 1.0]]}, "mission.waypoints"),
     ({"mission.waypoints": "north"}, "mission.waypoints"),
     ({"mission.speed": 1e-6}, "mission.speed"),
-    ({"simulation.engine": "fast"}, "simulation.engine"),
+    # (simulation.engine = "fast" on a continuous-loop mission is no longer refused: the
+    # compiled continuous loop reads the table, tests/test_compiled_continuous_missions.py)
 ])
 def test_bad_missions_name_the_key(change, key):
     with pytest.raises(ScenarioError) as err:

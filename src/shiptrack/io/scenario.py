@@ -703,12 +703,6 @@ def _mission(cfg: dict[str, Any], given: set[str]) -> Reference:
         raise ScenarioError(clash[0], f"a scenario with a [mission] ({', '.join(mine)}) has "
                             "the mission as its reference; give [mission] or [reference], "
                             f"not both ({', '.join(clash)})")
-    if cfg["simulation.engine"] == "fast" and cfg["simulation.loop"] != "sampled":
-        raise ScenarioError("simulation.engine", f"a [mission] ({', '.join(mine)}) on the "
-                            "continuous loop runs on the readable engine only: the compiled "
-                            "continuous loop does not read reference tables (the compiled "
-                            'sampled loop does: simulation.loop = "sampled"); use "auto" or '
-                            '"reference"')
     kind = cfg["mission.type"]
     # Recorded, not a choice of reference.type: the summary must not name the "paper"
     # default for a run that flew a mission.

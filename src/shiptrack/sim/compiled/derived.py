@@ -165,7 +165,6 @@ def derived_table(
     nb = breaks.shape[0]
     nf = forces.shape[0]
     k2 = p[P_K2]
-    buf = np.empty(9)  # a tabulated reference's scratch (kernels.reference_at)
     j = 0  # last break <= t[i]: numpy.searchsorted(breaks, t[i], "right") - 1
     for i in range(n):
         ti = t[i]
@@ -187,7 +186,7 @@ def derived_table(
         th1 = Y[i, 7]
         th2 = Y[i, 8]
         # reference eta_d, eta_d', eta_d'' (closed form, or a mission's table)
-        r0, r1, r2, vd0, vd1, vd2, ad0, ad1, ad2 = reference_at(ti, p, buf)
+        r0, r1, r2, vd0, vd1, vd2, ad0, ad1, ad2 = reference_at(ti, p)
         # tracking error, lifted (for xi) and wrapped (for law 16 and V)
         l0 = x - r0
         l1 = y - r1

@@ -33,10 +33,18 @@ Parameter vector
 ``p`` (length :data:`N_PARAMS`) packs the plant's ``M``, ``M^{-1}``, ``D``
 (row-major 3x3 each, offsets :data:`P_M`, :data:`P_MINV`, :data:`P_D`), the
 gain ``k2`` (:data:`P_K2`), the reference and the controller's ``M``, ``D``
-(:data:`P_MC`, :data:`P_DC`).  Both built-in references are closed form:
-``eta_d(t) = c0 + c1 t + a sin(omega t + phase)`` per axis covers
+(:data:`P_MC`, :data:`P_DC`).  The closed form ``eta_d(t) = c0 + c1 t + a
+sin(omega t + phase)`` per axis covers
 :class:`~shiptrack.world.reference.Sinusoid` (``c1 = 0``) and
-:class:`~shiptrack.world.reference.Line` (``a = 0``) with one code path.
+:class:`~shiptrack.world.reference.Line` (``a = 0``) with one code path.  A
+mission's :class:`~shiptrack.world.mission.Tabulated` reference has ``NaN`` at
+:data:`P_C0`, then the offset of its table in ``p`` (:data:`N_PARAMS`) and its
+number of nodes; the table (the node times, then the quintic or cubic
+interpolant's coefficients) follows :data:`N_PARAMS`, and a batch pads its rows
+with zeros to the longest table.  :func:`reference_at` evaluates either, the
+table through the sampled loop's kernel
+:func:`shiptrack.sim.compiled.equations.reference_table` (the same arithmetic as
+``Tabulated.evaluate``).
 
 The equations shared with the sampled-data engine -- the body-frame law
 (16) (:func:`shiptrack.sim.compiled.equations.law16_body`), ``J(psi)``,
@@ -48,7 +56,11 @@ functions on scalars; this module keeps what only the continuous loop needs
 inlined function into its caller before typing, so :func:`rhs` and
 :func:`jacobian` still compile to flat functions with no call, with the
 floating-point operations in the order they had when written out here
-(results bit-identical).
+(results bit-identical).  :func:`jacobian` reads as its derivation: the axes'
+partial derivatives of law (16) and filter (12) (:func:`_law_axis_partials`),
+the command's (:func:`_command_jacobian`), the plant's
+(:func:`_plant_jacobian`) and the kinematics' (:func:`_kinematics_jacobian`),
+each inlined.
 
 numba's on-disk cache (``cache=True``) is invalidated when a function's own
 source file changes, not when a function it inlines from another file
@@ -95,14 +107,17 @@ on the dense output.  Before an event ends the run, the step is redone with
 it can overshoot the threshold although the solution does not reach it.
 
 :func:`integrate` reads as the algorithm's outline: each step above is a
-helper (``_newton_start``, ``_factor_iteration_matrices``,
-``_newton_iteration``, ``_error_estimate``, ``_predictive_factor``,
-``_first_event``, ``_sample_grid``, ...) declared ``inline="always"``, so
+helper (``_bounded_step``, ``_attempt_step`` with ``_newton_start``,
+``_factor_iteration_matrices``, ``_newton_iteration``, ``_error_estimate``;
+``_accept_step``, ``_first_event``, ``_sample_grid``, ...) declared
+``inline="always"``, so
 numba splices it into :func:`integrate` before typing and the integrator
 still compiles to one function with no call per step (besides :func:`rhs`,
 :func:`jacobian` and the small LU routines).  The split changed no
 floating-point operation and no order of operations: results are
-bit-identical to the flat integrator's.  It is not free: every array
+bit-identical to the flat integrator's (checked again after the step itself
+and :func:`jacobian` were split: paper-fig1's 6001 samples are the same bit for
+bit).  It is not free: every array
 argument of an inlined call costs an atomic reference-count pair per call,
 which numba does not prune across the helpers' loops; the helpers called
 per sample or per stage therefore take scalars.
@@ -172,12 +187,25 @@ P_MC = 43
 P_DC = 52
 #: Length of the parameter vector ``p`` before a tabulated reference's table.
 N_PARAMS = 61
-#: Shape of the scratch array of :func:`jacobian` (row 21: the reference's nine numbers).
-N_WORK = (22, 9)
+#: Shape of the scratch array of :func:`jacobian`.
+N_WORK = (21, 7)
+
+
+@njit(cache=True)
+def _table_reference(t, p):
+    """A tabulated reference at ``t`` as nine numbers (:func:`reference_at`): the table
+    kernel :func:`~shiptrack.sim.compiled.equations.reference_table` into a fresh array.
+
+    Not inlined, so that the closed-form path of the callers carries no array but ``p``
+    (an array argument of an inlined call costs a reference-count pair per call).
+    """
+    buf = np.empty(9)
+    reference_table(t, p, int(p[P_C0 + 1]), int(p[P_C0 + 2]), buf)
+    return buf[0], buf[1], buf[2], buf[3], buf[4], buf[5], buf[6], buf[7], buf[8]
 
 
 @njit(cache=True, inline="always")
-def reference_at(t, p, buf):
+def reference_at(t, p):
     """The reference at ``t``: ``(r0, r1, r2, vd0, vd1, vd2, ad0, ad1, ad2)``.
 
     ``eta_d`` (m, m, rad), ``eta_d'`` and ``eta_d''`` (earth frame).  The closed form
@@ -187,11 +215,10 @@ def reference_at(t, p, buf):
     reference (a mission) whose table of ``p[P_C0 + 2]`` nodes starts at
     ``p[P_C0 + 1]`` (:func:`shiptrack.sim.compiled.params.pack_reference`), evaluated by
     the sampled loop's kernel :func:`~shiptrack.sim.compiled.equations.reference_table`
-    into the scratch array ``buf`` (9 numbers; untouched for a closed form).
+    (:func:`_table_reference`).
     """
     if math.isnan(p[P_C0]):
-        reference_table(t, p, int(p[P_C0 + 1]), int(p[P_C0 + 2]), buf)
-        return buf[0], buf[1], buf[2], buf[3], buf[4], buf[5], buf[6], buf[7], buf[8]
+        return _table_reference(t, p)
     r0, vd0, ad0, _ = reference_axis(t, p[P_C0], p[P_C1], p[P_AMP], p[P_OMEGA], p[P_PHASE])
     r1, vd1, ad1, _ = reference_axis(t, p[P_C0 + 1], p[P_C1 + 1], p[P_AMP + 1],
                                      p[P_OMEGA + 1], p[P_PHASE + 1])
@@ -202,15 +229,11 @@ def reference_at(t, p, buf):
 
 @njit(cache=True, inline="always")
 def _reference_pose(t, p):
-    """``eta_d`` at ``t`` alone (m, m, rad), as :func:`reference_at`'s first three numbers.
-
-    For the event and error-tracking functions, which have no scratch array: a table
-    is evaluated into a fresh one (a mission's run only).
-    """
+    """``eta_d`` at ``t`` alone (m, m, rad), as :func:`reference_at`'s first three
+    numbers (for the events and the error maxima)."""
     if math.isnan(p[P_C0]):
-        buf = np.empty(9)
-        reference_table(t, p, int(p[P_C0 + 1]), int(p[P_C0 + 2]), buf)
-        return buf[0], buf[1], buf[2]
+        r0, r1, r2, _, _, _, _, _, _ = _table_reference(t, p)
+        return r0, r1, r2
     return (reference_position(t, p[P_C0], p[P_C1], p[P_AMP], p[P_OMEGA], p[P_PHASE]),
             reference_position(t, p[P_C0 + 1], p[P_C1 + 1], p[P_AMP + 1], p[P_OMEGA + 1],
                                p[P_PHASE + 1]),
@@ -219,19 +242,19 @@ def _reference_pose(t, p):
 
 
 @njit(cache=True, inline="always")
-def _control_law(t, eta0, eta1, psi, th0, th1, th2, p, buf):
+def _control_law(t, eta0, eta1, psi, th0, th1, th2, p):
     """Control law (16) in the body frame, and what :func:`rhs` reuses from it.
 
-    The reference at ``t`` (:func:`reference_at`, ``buf`` its scratch array), the
-    wrapped error and :func:`~shiptrack.sim.compiled.equations.law16_body`
-    with this module's parameter layout.  Inlined (numba ``inline="always"``)
+    The reference at ``t`` (:func:`reference_at`), the wrapped error and
+    :func:`~shiptrack.sim.compiled.equations.law16_body` with this module's parameter
+    layout.  Inlined (numba ``inline="always"``)
     into :func:`rhs` and :func:`controller_step`, so both evaluate the same
     arithmetic with no call.
     Returns ``(tau0, tau1, tau2, A0, A1, A2, Cf0, Cf1, Cf2, vd0, vd1, vd2, c, s)``:
     the command, ``Atan e``, ``C_f``, ``eta_d'`` and ``cos psi``, ``sin psi``.
     """
     # reference eta_d, eta_d', eta_d''
-    r0, r1, r2, vd0, vd1, vd2, ad0, ad1, ad2 = reference_at(t, p, buf)
+    r0, r1, r2, vd0, vd1, vd2, ad0, ad1, ad2 = reference_at(t, p)
     # law (16) on the tracking error, heading wrapped
     c = math.cos(psi)
     s = math.sin(psi)
@@ -257,8 +280,7 @@ def rhs(t: float, y: np.ndarray, p: np.ndarray, tau_w: np.ndarray, dy: np.ndarra
     tau_w : ndarray (3,)
         Body-frame disturbance of the current segment, N, N, N m.
     dy : ndarray (9,)
-        Output; also the scratch array of a tabulated reference (:func:`reference_at`),
-        read before ``dy`` is written (``dy`` must not be ``y``).
+        Output.
     """
     k2 = p[P_K2]
     u = y[3]
@@ -268,7 +290,7 @@ def rhs(t: float, y: np.ndarray, p: np.ndarray, tau_w: np.ndarray, dy: np.ndarra
     th1 = y[7]
     th2 = y[8]
     tau0, tau1, tau2, A0, A1, A2, Cf0, Cf1, Cf2, vd0, vd1, vd2, c, s = _control_law(
-        t, y[0], y[1], y[2], th0, th1, th2, p, dy
+        t, y[0], y[1], y[2], th0, th1, th2, p
     )
     xd, yd = body_to_earth(c, s, u, v)
     # plant (1): M nu' = tau + tau_w - C(nu) nu - D nu
@@ -466,7 +488,7 @@ def jacobian(
     bv = work[20]
     work[0:9, :] = 0.0
     jac[:, :] = 0.0
-    r0, r1, r2, vd0, vd1, vd2, ad0, ad1, ad2 = reference_at(t, p, work[21])
+    r0, r1, r2, vd0, vd1, vd2, ad0, ad1, ad2 = reference_at(t, p)
     _law_axis_partials(0, y[0] - r0, y[6], vd0, ad0, k2, c, s, jac, dG, dbe, dB, gv, av, bv)
     _law_axis_partials(1, y[1] - r1, y[7], vd1, ad1, k2, c, s, jac, dG, dbe, dB, gv, av, bv)
     _law_axis_partials(2, wrap_angle(psi - r2), y[8], vd2, ad2, k2, c, s, jac, dG, dbe, dB,
@@ -485,11 +507,9 @@ def controller_step(
     Uses only the measured pose ``eta``, the filter variable ``theta = Atan f``
     and the reference at ``t``: no velocity (the output-feedback property).
     The same arithmetic as in :func:`rhs` (both inline :func:`_control_law`).
-    A tabulated reference is evaluated into a fresh scratch array.
     """
-    buf = np.empty(9) if math.isnan(p[P_C0]) else tau
     tau0, tau1, tau2 = _control_law(t, eta[0], eta[1], eta[2], theta[0], theta[1], theta[2],
-                                    p, buf)[:3]
+                                    p)[:3]
     tau[0] = tau0
     tau[1] = tau1
     tau[2] = tau2
