@@ -315,7 +315,7 @@ def reference_table(t: float, par: np.ndarray, o: int, n: int, out: np.ndarray) 
 
     Both compiled loops call it: the sampled loop's
     :func:`~shiptrack.sim.compiled.sampled_kernels.reference` and the continuous loop's
-    :func:`~shiptrack.sim.compiled.kernels.reference9`.  The table is packed by
+    :func:`~shiptrack.sim.compiled.kernels.reference_at`.  The table is packed by
     :func:`shiptrack.sim.compiled.params.reference_table_numbers`.
     """
     lo = 0

@@ -54,7 +54,7 @@ def pack_reference(reference: Reference, out: Array) -> Array:
     ``[NaN, N_PARAMS, n]`` at ``P_C0`` (the marker, where its table starts in ``p``, its
     number of nodes), zeros in the other slots, and the table of
     :func:`reference_table_numbers`, which :func:`pack_params` appends after
-    ``N_PARAMS`` (:func:`shiptrack.sim.compiled.kernels.reference9` reads it).
+    ``N_PARAMS`` (:func:`shiptrack.sim.compiled.kernels.reference_at` reads it).
 
     Raises
     ------
