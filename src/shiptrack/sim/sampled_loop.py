@@ -587,40 +587,15 @@ def simulate_sampled(
         ``result.signals``.
     """
     start = time.perf_counter()
-    if (allocator is None) != (thrusters is None):
-        raise ValueError("allocator and thrusters: give both (a thruster layout) or neither")
-    if thrusters is not None and actuators is not None:
-        raise ValueError("actuators: a thruster layout (allocator, thrusters) replaces the "
-                         "per-axis actuators; give one or the other")
+    reference, h, y = _check_inputs(controller, reference, allocator, thrusters, actuators,
+                                    eta0, nu0)
     opts = options or LoopOptions()
     plant = plant if isinstance(plant, Plant) else Plant.from_vessel(plant)
     sensors = sensors or SensorSuite()
-    if reference is None:
-        reference = getattr(controller, "reference", None)
-    if reference is None:
-        raise ValueError(
-            "reference: pass the trajectory to track (reference=...); the controller "
-            f"{type(controller).__name__} has no 'reference' attribute"
-        )
     feeds_state = inputs_of(controller) == "state"
     env = (environment or Environment()).realise(opts.t_final)
-    h = float(controller.period)
-    if not (math.isfinite(h) and h > 0):
-        raise ValueError(f"controller.period must be a finite time > 0 s, got {h!r}")
     n_ticks = math.floor(opts.t_final / h * (1 + 1e-12)) + 1
-    reals = {
-        name: (None if getattr(sensors, name) is None
-               else getattr(sensors, name).realise(opts.t_final))
-        for name in ("gnss", "compass", "gyro")
-    }
-    last = {"gnss": -1, "compass": -1, "gyro": -1}
-    max_latency = max([getattr(sensors, n).latency + 2.0 / getattr(sensors, n).rate
-                       for n in ("gnss", "compass", "gyro") if getattr(sensors, n) is not None]
-                      + [0.0])
-
-    y = np.concatenate((np.asarray(eta0, dtype=float), np.asarray(nu0, dtype=float)))
-    if y.shape != (6,) or not np.all(np.isfinite(y)):
-        raise ValueError("eta0 and nu0 must be 3 finite numbers each")
+    reals, last, max_latency = _realise_sensors(sensors, opts.t_final)
     history = _History(y.copy())
     # The force the observer is fed: the controller's expectation of the thrusters (its
     # command through its own actuator model, averaged over the tick), kept as loop state
@@ -655,39 +630,15 @@ def simulate_sampled(
         meas, last = _read_sensors(sensors, reals, last, t, history, y)
         command, u, control, report, oreport = control_tick(
             controller, observer, control, meas, t, truth=y if feeds_state else None)
-        eta_d = reference.evaluate(t)[0]
-        e = tracking_error(y[:3], eta_d)
-        rec["t"].append(t)
-        rec["eta"].append(y[:3].copy())
-        rec["nu"].append(y[3:].copy())
-        rec["eta_d"].append(eta_d)
-        rec["e"].append(e)
-        rec["pos"].append(np.full(2, np.nan) if meas.position is None else meas.position)
-        rec["hdg"].append(np.nan if meas.heading is None else meas.heading)
-        rec["gyro"].append(np.nan if meas.yaw_rate is None else meas.yaw_rate)
-        for source, rep in (("", report), ("observer.", oreport)):
-            for key, value in ({} if rep is None else rep.signals).items():
-                signals.setdefault(source + key, [None] * n).append(np.array(value, dtype=float))
-        if observer is not None:  # the estimate the controller got (metrics read estimate.nu)
-            for key in ("eta", "nu"):
-                signals.setdefault(f"estimate.{key}", [None] * n).append(
-                    np.array(getattr(u, key), dtype=float))
-        for column in signals.values():
-            if len(column) < n + 1:  # a signal the block did not report this tick
-                column.append(None)
-        rec["cmd"].append(command)
+        _record_tick(rec, t, y, reference.evaluate(t)[0], meas, command)
+        _record_signals(signals, n, report, oreport, u if observer is not None else None)
         tcmd = None
         if thrusters is not None and command.shape == (3,):
             try:
                 tcmd, astate = allocator.step(astate, command, t)
             except (RuntimeError, ValueError, ArithmeticError) as exc:  # e.g. the QP solver
                 status, message = Status.SOLVER_FAILED, f"allocation failed at t = {t:.6g} s: {exc}"
-                rec["applied"].append(np.full(3, np.nan))
-                rec["env"].append(env.force(t, y[:3], y[3:]))
-                rec["cur"].append(env.current_velocity(t))
-                rec["sat"].append(np.zeros(3, bool))
-                for key in thr_rec:
-                    thr_rec[key].append(np.full(3 if key == "tau_allocated" else n_thr, np.nan))
+                _record_failed_allocation(rec, thr_rec, env, t, y, n_thr)
                 break
             seg = thrusters.segment(tstate, tcmd, h)
             _record_thrusters(thr_rec, thrusters, tcmd, seg)
@@ -700,14 +651,9 @@ def simulate_sampled(
         rec["cur"].append(env.current_velocity(t))
         rec["sat"].append(sat)
 
-        ending = next((r for r in (oreport, report) if r is not None and r.ends_run), None)
+        ending = _tick_ending(report, oreport, command, t)
         if ending is not None:
-            status, message = Status(ending.status), ending.message
-            break
-        if command.shape != (3,):
-            status = Status.DIVERGED
-            message = (f"controller returned a command of shape {command.shape} at "
-                       f"t = {t:.6g} s; it must be [tau_u, tau_v, tau_r]")
+            status, message = ending
             break
         if n == n_ticks - 1:
             break
@@ -725,50 +671,35 @@ def simulate_sampled(
         y, used, failed, too_fast = integrate_hold(plant, env, opts, seg, command, y, t, t1,
                                                    history)
         nfev += used
-        if failed:
-            status, message = Status.SOLVER_FAILED, failed
-            break
-        if too_fast:
-            status = Status.DIVERGED
-            message = (f"diverged in t = [{t:.6g}, {t1:.6g}] s: speed exceeded "
-                       f"{opts.speed_bound:g} m/s")
+        ending = _hold_ending(failed, too_fast, y, reference, t, t1, opts)
+        if ending is not None:
+            status, message = ending
             break
         history.prune(t1 - max_latency - h)
         if actuators is not None:
             applied = seg.end
         if tcmd is not None:
             tstate = seg.end
-        err = np.abs(y[:2] - reference.evaluate(t1)[0][:2])
-        if np.max(err) > opts.divergence_bound:
-            status = Status.DIVERGED
-            message = (f"diverged at t = {t1:.6g} s: position error exceeded "
-                       f"{opts.divergence_bound:g} m")
-            break
 
     n_rec = len(rec["t"])
-    counters = dict(report.counters)
-    if oreport is not None:
-        counters.update({f"observer.{k}": v for k, v in oreport.counters.items()})
-    about = describe(controller)
-    stats = {k: v for k, v in about.items() if k != "type"}
-    stats.update(
-        n_ticks=n_rec, **counters, time_saturated=time_sat, time_rate_limited=time_rate,
-        nfev=nfev, period=h, engine="readable", method=opts.method, plant=plant.name,
-        controller=about,
-        sensors=[n for n in ("gnss", "compass", "gyro") if getattr(sensors, n) is not None],
-    )
-    if observer is not None:
-        stats["observer"] = describe(observer)
+    stats = _run_stats(controller, observer, report, oreport, sensors, n_ticks=n_rec,
+                       time_saturated=time_sat, time_rate_limited=time_rate, nfev=nfev,
+                       period=h, engine="readable", method=opts.method, plant=plant.name)
     thr_arrays: dict[str, Array] = {}
     if thrusters is not None:
         stats.update(thrusters=list(thrusters.names), energy=energy, time_at_limit=time_limit,
                      allocation=describe(allocator),
                      **{f"allocation.{k}": v
                         for k, v in report_of(allocator, astate).counters.items()})
-        r = len(thrusters.names)
-        thr_arrays = {k: (np.array(v) if v else np.zeros((0, 3 if k == "tau_allocated" else r)))
-                      for k, v in thr_rec.items()}
-        thr_arrays = {k: v[:n_rec] for k, v in thr_arrays.items()}
+        thr_arrays = _thruster_arrays(thr_rec, len(thrusters.names), n_rec)
+    return _sampled_result(rec, signals, thr_arrays, status, message, stats, start)
+
+
+def _sampled_result(rec: dict[str, list], signals: dict[str, list],
+                    thr_arrays: dict[str, Array], status: Status, message: str,
+                    stats: dict[str, Any], start: float) -> SampledResult:
+    """The recorded rows as a :class:`SampledResult` (``start``: the run's start time)."""
+    n_rec = len(rec["t"])
     arr = {k: np.array(v) for k, v in rec.items()}
     sig = {k: _stack(v, n_rec) for k, v in signals.items()}
     return SampledResult(
@@ -781,6 +712,144 @@ def simulate_sampled(
         current=arr["cur"], saturated=arr["sat"], status=status, message=message,
         stats=stats, wall_time=time.perf_counter() - start, signals=sig, thrusters=thr_arrays,
     )
+
+
+def _tick_ending(report: Any, oreport: Any, command: Array,
+                 t: float) -> tuple[Status, str] | None:
+    """``(status, message)`` when this tick ends the run: a block's report says so
+    (the observer's first), or the command is not 3 numbers; else ``None``."""
+    ending = next((r for r in (oreport, report) if r is not None and r.ends_run), None)
+    if ending is not None:
+        return Status(ending.status), ending.message
+    if command.shape != (3,):
+        return Status.DIVERGED, (f"controller returned a command of shape {command.shape} at "
+                                 f"t = {t:.6g} s; it must be [tau_u, tau_v, tau_r]")
+    return None
+
+
+def _hold_ending(failed: str | None, too_fast: bool, y: Array, reference: Any, t: float,
+                 t1: float, opts: LoopOptions) -> tuple[Status, str] | None:
+    """``(status, message)`` when the hold ``[t, t1]`` ends the run: the integrator
+    failed, the speed bound was passed, or the position error at ``t1`` exceeds
+    ``opts.divergence_bound``; else ``None``."""
+    if failed:
+        return Status.SOLVER_FAILED, failed
+    if too_fast:
+        return Status.DIVERGED, (f"diverged in t = [{t:.6g}, {t1:.6g}] s: speed exceeded "
+                                 f"{opts.speed_bound:g} m/s")
+    err = np.abs(y[:2] - reference.evaluate(t1)[0][:2])
+    if np.max(err) > opts.divergence_bound:
+        return Status.DIVERGED, (f"diverged at t = {t1:.6g} s: position error exceeded "
+                                 f"{opts.divergence_bound:g} m")
+    return None
+
+
+def _check_inputs(controller: Any, reference: Any, allocator: Any, thrusters: Any,
+                  actuators: Any, eta0: ArrayLike, nu0: ArrayLike) -> tuple[Any, float, Array]:
+    """The checks :func:`simulate_sampled` makes before it starts: ``(reference, h, y0)``.
+
+    The reference defaults to ``controller.reference``; ``h`` is the controller's
+    period; ``y0 = [eta0, nu0]``.  A thruster layout needs both ``allocator`` and
+    ``thrusters`` and excludes ``actuators``.
+    """
+    if (allocator is None) != (thrusters is None):
+        raise ValueError("allocator and thrusters: give both (a thruster layout) or neither")
+    if thrusters is not None and actuators is not None:
+        raise ValueError("actuators: a thruster layout (allocator, thrusters) replaces the "
+                         "per-axis actuators; give one or the other")
+    if reference is None:
+        reference = getattr(controller, "reference", None)
+    if reference is None:
+        raise ValueError(
+            "reference: pass the trajectory to track (reference=...); the controller "
+            f"{type(controller).__name__} has no 'reference' attribute"
+        )
+    h = float(controller.period)
+    if not (math.isfinite(h) and h > 0):
+        raise ValueError(f"controller.period must be a finite time > 0 s, got {h!r}")
+    y = np.concatenate((np.asarray(eta0, dtype=float), np.asarray(nu0, dtype=float)))
+    if y.shape != (6,) or not np.all(np.isfinite(y)):
+        raise ValueError("eta0 and nu0 must be 3 finite numbers each")
+    return reference, h, y
+
+
+def _realise_sensors(sensors: SensorSuite, t_final: float) -> tuple[dict, dict, float]:
+    """Each sensor's drawn errors over the run, the last-read sample indices (none yet),
+    and how far back in time the loop must keep the state history for them (s)."""
+    names = ("gnss", "compass", "gyro")
+    reals = {name: (None if getattr(sensors, name) is None
+                    else getattr(sensors, name).realise(t_final)) for name in names}
+    last = {name: -1 for name in names}
+    max_latency = max([getattr(sensors, n).latency + 2.0 / getattr(sensors, n).rate
+                       for n in names if getattr(sensors, n) is not None] + [0.0])
+    return reals, last, max_latency
+
+
+def _record_tick(rec: dict[str, list], t: float, y: Array, eta_d: Array, meas: Any,
+                 command: Array) -> None:
+    """One tick's state, reference, tracking error, measurements and command."""
+    rec["t"].append(t)
+    rec["eta"].append(y[:3].copy())
+    rec["nu"].append(y[3:].copy())
+    rec["eta_d"].append(eta_d)
+    rec["e"].append(tracking_error(y[:3], eta_d))
+    rec["pos"].append(np.full(2, np.nan) if meas.position is None else meas.position)
+    rec["hdg"].append(np.nan if meas.heading is None else meas.heading)
+    rec["gyro"].append(np.nan if meas.yaw_rate is None else meas.yaw_rate)
+    rec["cmd"].append(command)
+
+
+def _record_signals(signals: dict[str, list], n: int, report: Any, oreport: Any,
+                    estimate: Any) -> None:
+    """Tick ``n``'s block signals: the controller's, the observer's (``observer.``), and
+    the estimate the controller got (``estimate.eta``, ``estimate.nu``; ``None``: no
+    observer).  A signal a block did not report this tick is recorded as ``None``."""
+    for source, rep in (("", report), ("observer.", oreport)):
+        for key, value in ({} if rep is None else rep.signals).items():
+            signals.setdefault(source + key, [None] * n).append(np.array(value, dtype=float))
+    if estimate is not None:  # metrics read estimate.nu
+        for key in ("eta", "nu"):
+            signals.setdefault(f"estimate.{key}", [None] * n).append(
+                np.array(getattr(estimate, key), dtype=float))
+    for column in signals.values():
+        if len(column) < n + 1:
+            column.append(None)
+
+
+def _run_stats(controller: Any, observer: Any, report: Any, oreport: Any,
+               sensors: SensorSuite, n_ticks: int, **figures: Any) -> dict[str, Any]:
+    """``result.stats`` of a readable run: the controller's description and counters,
+    the observer's (``observer.`` keys), the sensors present, and ``figures``."""
+    counters = dict(report.counters)
+    if oreport is not None:
+        counters.update({f"observer.{k}": v for k, v in oreport.counters.items()})
+    about = describe(controller)
+    stats = {k: v for k, v in about.items() if k != "type"}
+    stats.update(
+        n_ticks=n_ticks, **counters, **figures, controller=about,
+        sensors=[n for n in ("gnss", "compass", "gyro") if getattr(sensors, n) is not None],
+    )
+    if observer is not None:
+        stats["observer"] = describe(observer)
+    return stats
+
+
+def _thruster_arrays(thr_rec: dict[str, list], r: int, n_rec: int) -> dict[str, Array]:
+    """The recorded thruster signals as arrays of ``n_rec`` rows (``r`` thrusters)."""
+    out = {k: (np.array(v) if v else np.zeros((0, 3 if k == "tau_allocated" else r)))
+           for k, v in thr_rec.items()}
+    return {k: v[:n_rec] for k, v in out.items()}
+
+
+def _record_failed_allocation(rec: dict[str, list], thr_rec: dict[str, list], env: Any,
+                              t: float, y: Array, n_thr: int) -> None:
+    """The last tick's rows when the allocator failed: no force applied (NaN)."""
+    rec["applied"].append(np.full(3, np.nan))
+    rec["env"].append(env.force(t, y[:3], y[3:]))
+    rec["cur"].append(env.current_velocity(t))
+    rec["sat"].append(np.zeros(3, bool))
+    for key in thr_rec:
+        thr_rec[key].append(np.full(3 if key == "tau_allocated" else n_thr, np.nan))
 
 
 def _record_thrusters(rec: dict[str, list], thrusters: Any, command: Any, seg: Any) -> None:
