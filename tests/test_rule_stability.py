@@ -102,7 +102,8 @@ def _decay(kind, m, d, T, h, kp, kd, ki, gain=1.0):
 
 
 #: The built-in sampled scenarios (a new one fails the next test until it is added here).
-SAMPLED = ("realistic-monohull", "realistic-cybership2", "realistic-supply-dp",
+SAMPLED = ("realistic-monohull", "realistic-cybership2", "realistic-cybership2-rudder",
+           "realistic-supply-dp",
            "realistic-supply-azimuth-dp", "realistic-osv-dp", "dp-box", "survey-lawnmower")
 
 

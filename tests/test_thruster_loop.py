@@ -84,17 +84,6 @@ def test_energy_is_the_quadrature_of_the_power_and_power_is_2_pi_kq_n3():
         assert seg.energy()[i] == pytest.approx(want, rel=1e-9)
 
 
-def test_rudder_layouts_are_refused_by_the_loop_block():
-    from shiptrack.world.thrusters import LayoutError, parse_layout
-
-    layout = parse_layout([dict(type="rudder", name="r", l_x=-30.0, l_y=0.0, kt_forward=30.0,
-                                max_rpm=150.0, rudder_max=0.6, rudder_rate=0.1,
-                                rudder_area=10.0, propeller_diameter=3.0)],
-                          underactuated=True)
-    with pytest.raises(LayoutError, match="rudder"):
-        ThrusterDynamics(layout)
-
-
 # --------------------------------------------------------------------------- keys
 def test_layout_with_actuators_is_exit_2_naming_the_key():
     with pytest.raises(ScenarioError) as err:

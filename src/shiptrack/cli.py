@@ -563,6 +563,8 @@ def _thruster_line(rec: dict) -> str:
     if rec.get("angle_min_rad") is not None:
         parts.append(f"angle {rec['angle_min_rad']:.3f} to {rec['angle_max_rad']:.3f} rad, "
                      f"turned {rec['angle_travel_rad']:.3g} rad")
+    if rec.get("angle_time_at_limit_s"):
+        parts.append(f"angle at its limit {rec['angle_time_at_limit_s']:.1f} s")
     return "; ".join(parts)
 
 

@@ -1,6 +1,7 @@
 """Thrust allocation: from the controller's ``tau`` to each thruster's force and angle.
 
-Not yet wired into the sampled loops (issue 20); see ``docs/thrusters.md``.
+The blocks of the sampled loops are :mod:`shiptrack.control.allocators`; see
+``docs/thrusters.md``.
 
 Two allocators over a :class:`~shiptrack.world.thrusters.ThrusterLayout`
 (``tau = B(alpha) f``, Fossen 2021 ch. 11.2):
@@ -20,7 +21,7 @@ Two allocators over a :class:`~shiptrack.world.thrusters.ThrusterLayout`
   ``f_0,i dB_i/dalpha``, Johansen and Fossen 2013, "Control allocation -
   A survey", Automatica 49(5) sec. 2.2):
 
-      minimise   w_s |s|^2 + sum_i w_i x_i^2 + w_c |x - x_0|^2 + w_a sum_k (d_k / (r_k dt))^2
+      minimise   w_s |s|^2 + sum_i w_i x_i^2 + w_c |x - x_0|^2 + sum_k w_a,k (d_k / (r_k dt))^2
       subject to max(f_min, f_0 - fdot dt) <= f <= min(f_max, f_0 + fdot dt)
                  |d_k| <= r_k dt,   alpha_0 + d inside the azimuth's angle range.
 
@@ -29,6 +30,41 @@ Two allocators over a :class:`~shiptrack.world.thrusters.ThrusterLayout`
   error of order ``w_i / w_s``; an infeasible one in least squares (in
   the budget-scaled norm).  An azimuth at zero thrust has ``G`` column 0
   and keeps its angle that tick (the linearisation sees no gain).
+
+Rudders behind propellers are steered the same way: a rudder is an effector
+whose force direction depends on an angle, as an azimuth's does (Johansen and
+Fossen 2013 treat rudders with azimuths among the nonlinear effector models;
+section numbers not checked here), and its force per thrust comes from the
+lift and drag of the rudder in the propeller race (Fossen 2021): with the
+slipstream inflow of :class:`~shiptrack.world.thrusters.RudderPropeller`
+(``u_a = 0``) its force is ``b(delta) f`` for forward thrust ``f > 0``, linear in
+``f`` along the direction ``b(delta) = [1 - kappa (C_D0 + C_L delta^2), kappa
+C_L delta, ...]``, so it enters the QP as an azimuth does: column ``b(delta_0)``
+in ``B``, column ``f_lin b'(delta_0)`` in ``G``, its angle change ``d`` bounded
+by ``rudder_rate dt`` and by ``|delta_0 + d| <= rudder_max``.  The product
+``f b(delta)`` is linearised about ``(f_lin, delta_0)`` with ``f_lin = max(f_0,
+RUDDER_FLOOR f_scale)``: about the last thrust, but never about zero, where the
+angle would have no gain and an idle rudder could never be turned towards the
+direction the next thrust needs (the error of the linearisation, ``(f - f_lin)
+b'(delta_0) d``, is of the same order as about ``f_0``).  Astern (``f < 0``) the
+rudder sees no inflow and gives no force (column ``[1, 0, -l_y]``, ``G`` column
+0): the rudder keeps its angle while the propeller runs astern.  The force is
+not smooth in ``f`` at 0, so a tick keeps each rudder-propeller's thrust on the
+side of its last command (``f_0 > 0``: ahead, ``f >= 0``; ``f_0 < 0``: astern,
+``f <= 0``).  From ``f_0 = 0`` the whole range is open with the forward column;
+when that solution puts an open rudder-propeller astern, the QP is solved with
+the open ones ahead and with those astern fixed astern, and the lower objective
+is kept (:meth:`QPAllocator.solve_tick`), so every command is linearised on the
+side it lands on.  Changing direction therefore takes a tick at zero thrust.
+The linearisation ignores the curvature of ``b`` (the drag's ``delta^2``) and
+the cross term, and with two rudders and a tunnel the layout is redundant, so
+undamped angle steps can cycle between two angles that the linearisation at
+each one predicts to be better (measured on CyberShip II with ``w_a = 1e-3``: a
+2-cycle at the rate limit, 0.6 and 0.8 % off two of 12 held demands of
+tests/test_rudder.py, against 1e-4 or less with the default); a rudder's ``w_a,k`` is
+therefore ``rudder_weight`` (default 1), which damps the step, while the
+azimuths keep ``angle_weight``.  A penalty on the change ``d`` leaves the fixed
+point of a held demand where it was (exact, ``d = 0``).
 
 The thrust weights ``w_i`` are either fixed (``cost = "thrust"``: the given
 ``thrust_weights``) or power-aware (``cost = "power"``).  The shaft power at
@@ -65,14 +101,16 @@ from numpy.typing import ArrayLike, NDArray
 
 from shiptrack.world.thrusters import (
     AzimuthThruster,
+    RudderPropeller,
     ThrusterLayout,
-    configuration_matrix,
+    allocation_matrix,
     force_budget,
+    layout_force,
 )
 
 __all__ = ["PseudoInverseAllocator", "QPAllocator", "AllocatorState", "Allocation",
            "AllocationQP", "ALLOCATION_SIGNALS", "ALLOCATION_COSTS", "POWER_FLOOR",
-           "power_coefficients", "power_weights"]
+           "RUDDER_FLOOR", "power_coefficients", "power_weights", "rudder_sides"]
 
 Array = NDArray[np.float64]
 
@@ -90,6 +128,9 @@ ALLOCATION_SIGNALS: dict[str, str] = {
 ALLOCATION_COSTS = ("thrust", "power")
 #: ``eps`` of the power-aware weights: the floor of ``|f_0|`` as a fraction of ``f_scale``.
 POWER_FLOOR = 0.01
+#: The thrust a rudder's angle is linearised about, at least, as a fraction of ``f_scale``:
+#: ``f_lin = max(f_0, RUDDER_FLOOR f_scale)`` (module docstring).
+RUDDER_FLOOR = 0.1
 
 
 def power_coefficients(layout: ThrusterLayout) -> tuple[Array, Array]:
@@ -137,6 +178,28 @@ def _tau(tau: ArrayLike) -> Array:
     if t.shape != (3,) or not np.all(np.isfinite(t)):
         raise ValueError(f"tau must be 3 finite numbers (N, N, N m), got {tau!r}")
     return t
+
+
+def rudder_sides(layout: ThrusterLayout, thrust: ArrayLike) -> Array:
+    """Each thruster's side for the next tick: the sign of its last thrust (+1 ahead, -1
+    astern, 0 at zero: open), read for rudder-propellers only."""
+    return np.sign(np.asarray(thrust, dtype=float))
+
+
+def _angle_gain(t, a0: float, f0: float, side: float, f_scale: float) -> Array:
+    """The ``G`` column of a steered thruster: ``f_0 dB_i/dalpha`` at ``alpha_0`` (an
+    azimuth); for a rudder ``f_lin b'(delta_0)`` ahead or open, ``f_lin = max(f_0,
+    RUDDER_FLOOR f_scale)``, and 0 astern."""
+    if isinstance(t, RudderPropeller):
+        if side < 0:
+            return np.zeros(3)
+        return t.force_per_thrust_derivative(a0) * max(f0, RUDDER_FLOOR * f_scale)
+    return t.column_derivative(a0) * f0
+
+
+def _rate(t) -> float:
+    """A steered thruster's angle-rate limit, rad/s."""
+    return t.rudder_rate if isinstance(t, RudderPropeller) else t.angle_rate
 
 
 @dataclass(frozen=True)
@@ -192,23 +255,29 @@ class PseudoInverseAllocator:
                                  f"got {self.weights!r}")
 
     def allocate(self, tau: ArrayLike, angles: ArrayLike | None = None) -> Allocation:
-        """``f = clip(W^-1 B^T (B W^-1 B^T)^+ tau)`` at ``angles`` (default the layout's)."""
+        """``f = clip(W^-1 B^T (B W^-1 B^T)^+ tau)`` at ``angles`` (default the layout's).
+
+        ``B`` is :func:`~shiptrack.world.thrusters.allocation_matrix` (a rudder's forward
+        column at its angle); ``tau_allocated`` the true force
+        (:func:`~shiptrack.world.thrusters.layout_force`).
+        """
         tau = _tau(tau)
         a = self.layout.angles() if angles is None else np.asarray(angles, dtype=float)
-        B = configuration_matrix(self.layout, a)
+        B = allocation_matrix(self.layout, a)
         w_inv = 1.0 / (np.ones(B.shape[1]) if self.weights is None
                        else np.asarray(self.weights, dtype=float))
         f = w_inv * (B.T @ np.linalg.pinv((B * w_inv) @ B.T) @ tau)
         lo, hi = self.layout.thrust_limits()
         f = np.clip(f, lo, hi)
-        return Allocation(thrust=f, angles=a.copy(), tau_demanded=tau, tau_allocated=B @ f)
+        return Allocation(thrust=f, angles=a.copy(), tau_demanded=tau,
+                          tau_allocated=layout_force(self.layout, f, a))
 
 
 class AllocationQP(NamedTuple):
     """``min 0.5 z'Hz + q'z`` s.t. ``lower <= z <= upper``; ``z = [x, d]``.
 
     ``x``: thrust over ``f_scale`` (one per thruster); ``d``: angle change of
-    each azimuth (rad, in :attr:`ThrusterLayout.azimuth_index` order).
+    each azimuth and rudder (rad, in :attr:`ThrusterLayout.steered_index` order).
     """
 
     H: Array
@@ -235,7 +304,11 @@ class QPAllocator:
     change_weight : float
         ``w_c`` on the normalised thrust change (0: none).
     angle_weight : float
-        ``w_a`` on the angle change over its largest tick value.
+        ``w_a`` on an azimuth's angle change over its largest tick value.
+    rudder_weight : float
+        ``w_a`` of a rudder's angle change over its largest tick value (a larger
+        default than the azimuths': the damping that keeps the linearised rudder
+        steps from cycling, module docstring).
     cost : str
         ``"thrust"`` (fixed ``w_i``) or ``"power"`` (power-aware ``w_i`` about the
         last commands, :func:`power_weights`; needs ``kq_forward`` on every shaft).
@@ -247,13 +320,14 @@ class QPAllocator:
     thrust_weights: tuple[float, ...] | None = None
     change_weight: float = 0.0
     angle_weight: float = 1e-3
+    rudder_weight: float = 1.0
     cost: str = "thrust"
     _scales: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         if not (isinstance(self.dt, (int, float)) and math.isfinite(self.dt) and self.dt > 0):
             raise ValueError(f"dt must be a finite number > 0 s, got {self.dt!r}")
-        for key in ("slack_weight", "change_weight", "angle_weight"):
+        for key in ("slack_weight", "change_weight", "angle_weight", "rudder_weight"):
             v = getattr(self, key)
             if not (math.isfinite(v) and v >= 0) or (key == "slack_weight" and v <= 0):
                 low = "> 0" if key == "slack_weight" else ">= 0"
@@ -277,8 +351,15 @@ class QPAllocator:
         return AllocatorState(thrust=np.zeros(len(self.layout.thrusters)),
                               angles=self.layout.angles())
 
-    def qp(self, tau: ArrayLike, state: AllocatorState) -> AllocationQP:
-        """The tick's QP in the form DAQP and Clarabel take (for checks against another solver)."""
+    def qp(self, tau: ArrayLike, state: AllocatorState, sides: ArrayLike | None = None
+           ) -> AllocationQP:
+        """The tick's QP in the form DAQP and Clarabel take (for checks against another solver).
+
+        ``sides`` (one per thruster, read for rudders only; default
+        :func:`rudder_sides` of the last thrusts): +1 ahead (column ``b(delta_0)``,
+        ``f >= 0``), -1 astern (column ``[1, 0, -l_y]``, no angle gain, ``f <= 0``),
+        0 open (column ``b(delta_0)``, the whole thrust range).
+        """
         tau = _tau(tau)
         w, f_scale, tau_scale, power = self._scales
         L = self.layout
@@ -291,13 +372,17 @@ class QPAllocator:
                                  f"got {getattr(state, key)!r}")
         f0 = np.clip(np.asarray(state.thrust, dtype=float), lo, hi)
         a0 = np.asarray(state.angles, dtype=float)
-        B0 = configuration_matrix(L, a0)
-        az = L.azimuth_index
-        G = np.column_stack([L.thrusters[i].column_derivative(a0[i]) * f0[i] for i in az]) \
-            if az else np.zeros((3, 0))
+        side = rudder_sides(L, f0) if sides is None else np.asarray(sides, dtype=float)
+        B0 = allocation_matrix(L, a0)
+        az = L.steered_index
+        for i, t in enumerate(L.thrusters):
+            if isinstance(t, RudderPropeller) and side[i] < 0:
+                B0[:, i] = t.column()           # astern: no rudder force
+        G = np.column_stack([_angle_gain(L.thrusters[i], a0[i], f0[i], side[i], f_scale[i])
+                             for i in az]) if az else np.zeros((3, 0))
         A = np.hstack([B0 * f_scale, G]) / tau_scale[:, None]
         b = tau / tau_scale
-        rates = np.array([L.thrusters[i].angle_rate for i in az])
+        rates = np.array([_rate(L.thrusters[i]) for i in az])
         d_max = rates * self.dt
         d_norm = np.where(d_max > 0, d_max, 1.0)
         x0 = f0 / f_scale
@@ -305,18 +390,28 @@ class QPAllocator:
             w = power_weights(f0, f_scale, power[0], power[1], w)
         H = self.slack_weight * A.T @ A
         H[:r, :r] += np.diag(w) + self.change_weight * np.eye(r)
-        H[r:, r:] += self.angle_weight * np.diag(1.0 / d_norm ** 2)
+        w_a = np.array([self.rudder_weight if isinstance(L.thrusters[i], RudderPropeller)
+                        else self.angle_weight for i in az])
+        H[r:, r:] += np.diag(w_a / d_norm ** 2)
         q = -self.slack_weight * A.T @ b
         q[:r] -= self.change_weight * x0
         fdot = np.array([t.thrust_rate for t in L.thrusters])
-        x_lo = np.maximum(lo, f0 - fdot * self.dt) / f_scale
-        x_hi = np.minimum(hi, f0 + fdot * self.dt) / f_scale
+        f_lo = np.maximum(lo, f0 - fdot * self.dt)
+        f_hi = np.minimum(hi, f0 + fdot * self.dt)
+        for i, t in enumerate(L.thrusters):   # a rudder-propeller keeps its thrust's side
+            if isinstance(t, RudderPropeller):
+                if side[i] > 0:
+                    f_lo[i] = max(f_lo[i], 0.0)
+                elif side[i] < 0:
+                    f_hi[i] = min(f_hi[i], 0.0)
+        x_lo, x_hi = f_lo / f_scale, f_hi / f_scale
         d_lo, d_hi = -d_max.copy(), d_max.copy()
+        a_min, a_max = L.angle_limits()
         for k, i in enumerate(az):
-            t: AzimuthThruster = L.thrusters[i]
-            if not t.free_rotation:
-                d_lo[k] = max(d_lo[k], t.angle_min - a0[i])
-                d_hi[k] = min(d_hi[k], t.angle_max - a0[i])
+            t = L.thrusters[i]
+            if not (isinstance(t, AzimuthThruster) and t.free_rotation):
+                d_lo[k] = max(d_lo[k], a_min[i] - a0[i])
+                d_hi[k] = min(d_hi[k], a_max[i] - a0[i])
         return AllocationQP(H=2.0 * H, q=2.0 * q, lower=np.concatenate([x_lo, d_lo]),
                             upper=np.concatenate([x_hi, d_hi]), f_scale=f_scale)
 
@@ -327,23 +422,61 @@ class QPAllocator:
         r = len(self.layout.thrusters)
         f = z[:r] * problem.f_scale
         angles = np.asarray(state.angles, dtype=float).copy()
-        for k, i in enumerate(self.layout.azimuth_index):
+        for k, i in enumerate(self.layout.steered_index):
             angles[i] += z[r + k]
-        B = configuration_matrix(self.layout, angles)
-        return Allocation(thrust=f, angles=angles, tau_demanded=_tau(tau), tau_allocated=B @ f)
+        return Allocation(thrust=f, angles=angles, tau_demanded=_tau(tau),
+                          tau_allocated=layout_force(self.layout, f, angles))
 
     def allocate(self, tau: ArrayLike, state: AllocatorState) -> Allocation:
         """Solve the tick's QP with DAQP; ``Allocation.state()`` is the next tick's state.
 
-        ``tau_allocated`` is ``B(alpha_new) f`` with the true (not
-        linearised) configuration matrix.
+        ``tau_allocated`` is the true (not linearised) force of the commands,
+        :func:`~shiptrack.world.thrusters.layout_force`.
         """
         import daqp  # the `alloc` extra; imported on first use
 
+        def solve(p: AllocationQP) -> Array:
+            n = p.q.size
+            x, _, flag, _ = daqp.solve(p.H, p.q, np.zeros((0, n)), p.upper, p.lower,
+                                       np.zeros(n, dtype=np.int32))
+            if flag < 1:
+                raise RuntimeError(f"DAQP failed (exit flag {flag}) on tau = {tau!r}")
+            return np.asarray(x, dtype=float)
+
+        z, p = self.solve_tick(tau, state, solve)
+        return self.commands(z, p, tau, state)
+
+    def solve_tick(self, tau: ArrayLike, state: AllocatorState, solve
+                   ) -> tuple[Array, AllocationQP]:
+        """The tick's solution ``(z, problem)``, with the rudder-propellers' sides settled.
+
+        ``solve(problem)`` returns the minimiser of one :class:`AllocationQP`.  The
+        first QP has each rudder-propeller on the side of its last thrust, an idle one
+        (``f_0 = 0``) open with its forward column.  When that puts an idle one astern,
+        the forward column was wrong for it: the QP is solved twice more, once with
+        every idle one ahead (``f >= 0``) and once with those astern in the first
+        solution astern (``f <= 0``, no rudder force) and the others ahead, and the one
+        with the lower objective ``1/2 z'Hz + q'z`` is kept (the two have the same
+        constant term).  Comparing the objectives keeps an idle rudder from staying
+        idle for ever: ahead, it can still be turned.
+        """
+        L = self.layout
         p = self.qp(tau, state)
-        n = p.q.size
-        sense = np.zeros(n, dtype=np.int32)
-        x, _, flag, _ = daqp.solve(p.H, p.q, np.zeros((0, n)), p.upper, p.lower, sense)
-        if flag < 1:
-            raise RuntimeError(f"DAQP failed (exit flag {flag}) on tau = {tau!r}")
-        return self.commands(x, p, tau, state)
+        z = solve(p)
+        lo, hi = L.thrust_limits()
+        side = rudder_sides(L, np.clip(np.asarray(state.thrust, dtype=float), lo, hi))
+        idle = [i for i, t in enumerate(L.thrusters)
+                if isinstance(t, RudderPropeller) and side[i] == 0]
+        if not any(z[i] < 0.0 for i in idle):
+            return z, p
+        best = None
+        for astern in ((), tuple(i for i in idle if z[i] < 0.0)):
+            trial = side.copy()
+            for i in idle:
+                trial[i] = -1.0 if i in astern else 1.0
+            pt = self.qp(tau, state, trial)
+            zt = np.clip(solve(pt), pt.lower, pt.upper)
+            value = 0.5 * zt @ pt.H @ zt + pt.q @ zt
+            if best is None or value < best[0]:
+                best = (value, zt, pt)
+        return best[1], best[2]

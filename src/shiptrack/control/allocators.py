@@ -14,8 +14,8 @@ turns into shaft speeds, angles and the force on the hull.
   previous command (:class:`~shiptrack.control.allocation.PseudoInverseAllocator`).
 * :class:`QPAllocation`: the constrained QP of
   :class:`~shiptrack.control.allocation.QPAllocator` (thrust limits and
-  rates, azimuth slew by linearising ``B(alpha)`` about the last commanded
-  angles, a slack on the demand, a penalty on change), solved by DAQP, warm
+  rates, azimuth slew and rudder angle by linearising ``B(alpha)`` about the
+  last commanded angles, a slack on the demand, a penalty on change), solved by DAQP, warm
   started from the previous tick's active set, which the state carries.
 
 The state holds the last commanded thrusts and angles: the rate and slew
@@ -39,7 +39,7 @@ from shiptrack.control.allocation import (
     QPAllocator,
 )
 from shiptrack.world.propulsion import ThrusterCommand
-from shiptrack.world.thrusters import ThrusterLayout, configuration_matrix
+from shiptrack.world.thrusters import ThrusterLayout, layout_force
 
 __all__ = ["AllocationState", "PseudoInverseAllocation", "QPAllocation", "ALLOCATION_TYPES",
            "allocated_force"]
@@ -136,7 +136,8 @@ class QPAllocation:
 
     Parameters are those of ``QPAllocator`` with ``dt`` the controller
     ``period``: ``slack_weight`` (``w_s``), ``thrust_weights`` (``w_i``),
-    ``change_weight`` (``w_c``), ``angle_weight`` (``w_a``), ``cost`` (``"thrust"``:
+    ``change_weight`` (``w_c``), ``angle_weight`` (``w_a``), ``rudder_weight`` (a
+    rudder's ``w_a``), ``cost`` (``"thrust"``:
     fixed ``w_i``; ``"power"``: power-aware ``w_i`` about the last commands,
     :func:`~shiptrack.control.allocation.power_weights`).  Each tick solves
     one QP with DAQP, warm started from the last active set (the state's
@@ -150,6 +151,7 @@ class QPAllocation:
     thrust_weights: tuple[float, ...] | None = None
     change_weight: float = 0.0
     angle_weight: float = 1e-3
+    rudder_weight: float = 1.0
     cost: str = "thrust"
     _solver: QPAllocator = field(init=False, repr=False)
 
@@ -157,12 +159,13 @@ class QPAllocation:
         object.__setattr__(self, "_solver", QPAllocator(
             self.layout, self.period, slack_weight=self.slack_weight,
             thrust_weights=self.thrust_weights, change_weight=self.change_weight,
-            angle_weight=self.angle_weight, cost=self.cost))
+            angle_weight=self.angle_weight, rudder_weight=self.rudder_weight,
+            cost=self.cost))
 
     def initial_state(self) -> AllocationState:
         """Zero thrust at the layout's angles, no active set."""
         r = len(self.layout.thrusters)
-        n = r + len(self.layout.azimuth_index)
+        n = r + len(self.layout.steered_index)
         return AllocationState(thrust=np.zeros(r), angles=self.layout.angles(),
                                sense=np.zeros(n, dtype=np.int32))
 
@@ -174,18 +177,25 @@ class QPAllocation:
         tau = _tau(tau)
         if not np.all(np.isfinite(tau)):
             return ThrusterCommand(state.thrust.copy(), state.angles.copy()), state
-        p = self._solver.qp(tau, AllocatorState(thrust=state.thrust, angles=state.angles))
-        n = p.q.size
-        empty = np.zeros((0, n))
-        cold = state.cold_starts
-        x, _, flag, _ = daqp.solve(p.H, p.q, empty, p.upper, p.lower, state.sense.copy())
-        if flag < 1:  # the warm start failed: solve again from no active set
-            cold += 1
-            x, _, flag, _ = daqp.solve(p.H, p.q, empty, p.upper, p.lower,
-                                       np.zeros(n, dtype=np.int32))
-            if flag < 1:
-                raise RuntimeError(f"DAQP failed (exit flag {flag}) at t = {t:.6g} s on "
-                                   f"tau = {tau!r}")
+        last = AllocatorState(thrust=state.thrust, angles=state.angles)
+        cold = 0
+
+        def solve(p):
+            nonlocal cold
+            n = p.q.size
+            empty = np.zeros((0, n))
+            x, _, flag, _ = daqp.solve(p.H, p.q, empty, p.upper, p.lower, state.sense.copy())
+            if flag < 1:  # the warm start failed: solve again from no active set
+                cold += 1
+                x, _, flag, _ = daqp.solve(p.H, p.q, empty, p.upper, p.lower,
+                                           np.zeros(n, dtype=np.int32))
+                if flag < 1:
+                    raise RuntimeError(f"DAQP failed (exit flag {flag}) at t = {t:.6g} s on "
+                                       f"tau = {tau!r}")
+            return np.asarray(x, dtype=float)
+
+        x, p = self._solver.solve_tick(tau, last, solve)
+        cold += state.cold_starts
         z = np.clip(np.asarray(x, dtype=float), p.lower, p.upper)
         scale = np.maximum(np.abs(p.upper - p.lower), 1.0)
         at_lo = z <= p.lower + 1e-12 * scale
@@ -203,10 +213,12 @@ class QPAllocation:
     def describe(self) -> dict[str, Any]:
         return {"type": "qp", "slack_weight": self.slack_weight,
                 "change_weight": self.change_weight, "angle_weight": self.angle_weight,
+                "rudder_weight": self.rudder_weight,
                 "cost": self.cost, "thrust_weights": (None if self.thrust_weights is None
                                    else list(self.thrust_weights))}
 
 
 def allocated_force(layout: ThrusterLayout, command: ThrusterCommand) -> Array:
-    """``B(alpha_c) f_c`` (N, N, N m): the force the commands would give, if met."""
-    return configuration_matrix(layout, command.angle) @ np.asarray(command.thrust, float)
+    """``B(alpha_c) f_c`` (N, N, N m): the force the commands would give, if met (a
+    rudder's by the sign of its thrust, :func:`~shiptrack.world.thrusters.layout_force`)."""
+    return layout_force(layout, command.thrust, command.angle)

@@ -236,7 +236,8 @@ def _allocation(cfg: dict[str, Any], record: VesselRecord, period: float):
         allocator = QPAllocation(
             layout, period, slack_weight=float(cfg["allocation.slack_weight"]),
             thrust_weights=weights, change_weight=float(cfg["allocation.change_weight"]),
-            angle_weight=float(cfg["allocation.angle_weight"]), cost=cost)
+            angle_weight=float(cfg["allocation.angle_weight"]),
+            rudder_weight=float(cfg["allocation.rudder_weight"]), cost=cost)
     except ValueError as exc:
         key = "allocation.cost" if "cost" in str(exc) else "allocation"
         raise ScenarioError(key, str(exc)) from None

@@ -559,6 +559,10 @@ KEYS: dict[str, Key] = {
         _s("allocation.angle_weight", "float", 1e-3, "",
            'Weight w_a on the azimuth angle changes over their largest tick value, '
            'allocation.type = "qp".', low=0.0, high=1e6),
+        _s("allocation.rudder_weight", "float", 1.0, "",
+           "Weight on each rudder's angle change over its largest tick value, "
+           'allocation.type = "qp" (damps the linearised rudder steps, docs/thrusters.md).',
+           low=0.0, high=1e6),
         _s("allocation.thrust_weight", "float", 1.0, "",
            'Weight w_i of every normalised thrust f_i / f_max,i, allocation.type = "qp" (one '
            "value for all thrusters).", low=0.0, strict=True, high=1e6),

@@ -153,9 +153,10 @@ class ThrusterTraces:
     thrust_min, thrust_max : numpy.ndarray (r,)
         The thrust limits ``-K_T,r n_min^2`` and ``K_T,f n_max^2``, N.
     angle, angle_command : numpy.ndarray (n, r)
-        Angle at each tick and its command, rad (drawn for azimuths only).
+        Angle at each tick and its command, rad (drawn for azimuths and rudders only).
     angle_min, angle_max : numpy.ndarray (r,)
-        An azimuth's angle range, rad (``-inf``/``inf``: free rotation).
+        An azimuth's angle range, rad (``-inf``/``inf``: free rotation), a rudder's
+        ``-/+ rudder_max``.
     """
 
     names: tuple[str, ...]
@@ -175,10 +176,20 @@ class ThrusterTraces:
         return tuple(i for i, k in enumerate(self.kinds) if k == "azimuth")
 
     @property
+    def rudders(self) -> tuple[int, ...]:
+        """Indices of the rudder-propellers."""
+        return tuple(i for i, k in enumerate(self.kinds) if k == "rudder")
+
+    @property
+    def steered(self) -> tuple[int, ...]:
+        """Indices of the thrusters with a steered angle: azimuths and rudders."""
+        return tuple(i for i, k in enumerate(self.kinds) if k in ("azimuth", "rudder"))
+
+    @property
     def panels(self) -> int:
         """Axes the thruster part of the controls figure needs: one per thruster, plus
-        one for the azimuth angles when there are azimuths."""
-        return len(self.names) + (1 if self.azimuths else 0)
+        one for the azimuth and rudder angles when there are any."""
+        return len(self.names) + (1 if self.steered else 0)
 
     #: Prefix of the arrays in :meth:`to_message` (they share a namespace with PlotData's).
     PREFIX = "thrusters."
@@ -218,8 +229,10 @@ class ThrusterTraces:
             thrust_max=np.array([t.shaft.thrust_max for t in units]),
             angle=np.asarray(thr["angle"], float),
             angle_command=np.asarray(thr["angle_cmd"], float),
-            angle_min=np.array([getattr(t, "angle_min", -inf) for t in units], dtype=float),
-            angle_max=np.array([getattr(t, "angle_max", inf) for t in units], dtype=float),
+            angle_min=np.where([t.kind == "main" or t.kind == "tunnel" for t in units], -inf,
+                               layout.angle_limits()[0]),
+            angle_max=np.where([t.kind == "main" or t.kind == "tunnel" for t in units], inf,
+                               layout.angle_limits()[1]),
         )
 
 
@@ -447,13 +460,13 @@ def _draw_controls(data: PlotData, axes: Sequence[Axes]) -> None:
 
 
 def _draw_thrusters(t: np.ndarray, tr: ThrusterTraces, axes: Sequence[Axes]) -> None:
-    """Each thruster's thrust against its limits, then the azimuths' angles against theirs.
+    """Each thruster's thrust against its limits, then the steered angles against theirs.
 
     One Axes per thruster: the allocator's command (dashed grey) and the delivered
     thrust (black), in N/kN/MN, with the thrust limits ``thrust_max`` and ``thrust_min``
-    as dash-dot red lines (gid ``"thruster-limit"``); then, with azimuths, one Axes of
-    their angles in degrees (solid: the angle; dashed: its command), with a limited
-    range's ends as dash-dot lines (gid ``"angle-limit"``).
+    as dash-dot red lines (gid ``"thruster-limit"``); then, with azimuths or rudders, one
+    Axes of their angles in degrees (solid: the angle; dashed: its command), with a limited
+    range's ends (a rudder's ``-/+ rudder_max``) as dash-dot lines (gid ``"angle-limit"``).
     """
     for k, ax in enumerate(axes[:len(tr.names)]):
         lo, hi = tr.thrust_min[k], tr.thrust_max[k]
@@ -466,16 +479,17 @@ def _draw_thrusters(t: np.ndarray, tr: ThrusterTraces, axes: Sequence[Axes]) -> 
                            gid="thruster-limit")
         ax.set_ylabel(f"{label(tr.names[k])} ({prefix}N)", fontsize=8)
         ax.grid(alpha=0.3)
-    if tr.azimuths:
+    if tr.steered:
         ax = axes[len(tr.names)]
-        for k in tr.azimuths:
+        for k in tr.steered:
             (line,) = ax.plot(t, np.degrees(tr.angle[:, k]), label=label(tr.names[k]))
             ax.plot(t, np.degrees(tr.angle_command[:, k]), "--", color=line.get_color(), lw=0.8)
             for value in (tr.angle_min[k], tr.angle_max[k]):
                 if np.isfinite(value):
                     ax.axhline(np.degrees(value), color=line.get_color(), ls="-.", lw=1.0,
                                gid="angle-limit")
-        ax.set_ylabel("azimuth angle (deg)", fontsize=8)
+        words = [w for w, idx in (("azimuth", tr.azimuths), ("rudder", tr.rudders)) if idx]
+        ax.set_ylabel(f"{' / '.join(words)} angle (deg)", fontsize=8)
         ax.legend(loc="upper right", fontsize=7)
         ax.grid(alpha=0.3)
     axes[0].legend(loc="upper right", fontsize=7)

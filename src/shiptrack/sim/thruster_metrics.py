@@ -13,9 +13,13 @@ are here, one record per thruster, in the layout's order:
   hold); ``mean_power_W`` is it over the run's length, ``peak_power_W`` the largest
   power at a tick (NaN without a torque coefficient);
 * ``peak_thrust_N``: the largest ``|T|`` delivered at a tick;
-* for an azimuth, ``angle_min_rad``, ``angle_max_rad`` (the range its angle swept)
-  and ``angle_travel_rad`` (the total angle turned, ``sum |alpha_{k+1} - alpha_k|``
-  over the ticks: wear of the slewing gear); ``None`` for the other types.
+* for an azimuth or a rudder, ``angle_min_rad``, ``angle_max_rad`` (the range its
+  angle swept) and ``angle_travel_rad`` (the total angle turned, ``sum |alpha_{k+1} -
+  alpha_k|`` over the ticks: wear of the slewing or steering gear); ``None`` for the
+  other types;
+* for a rudder, and an azimuth with a limited range, ``angle_time_at_limit_s``: how
+  long the allocator's commanded angle sat at an end of the range (``-/+
+  rudder_max``), ``h`` per tick (``h`` the spacing of the ticks); ``None`` otherwise.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ THRUSTER_METRIC_UNITS: dict[str, str] = {
     "time_at_limit_s": "s", "energy_J": "J", "mean_power_W": "W", "peak_power_W": "W",
     "peak_thrust_N": "N", "thrust_max_N": "N", "thrust_min_N": "N",
     "angle_min_rad": "rad", "angle_max_rad": "rad", "angle_travel_rad": "rad",
+    "angle_time_at_limit_s": "s",
 }
 
 
@@ -43,6 +48,22 @@ def _layout_of(result: Any) -> Any:
 
 def _number(value: float) -> float | None:
     return float(value) if math.isfinite(value) else None
+
+
+def _angle_time_at_limit(layout: Any, k: int, thr: dict, tick: np.ndarray) -> float | None:
+    """Ticks whose commanded angle sits at an end of thruster ``k``'s range, times the
+    tick spacing ``h`` (s, the median spacing of the rows ``tick``); ``None`` for free
+    rotation or without the signals."""
+    cmd = np.asarray(thr.get("angle_cmd", np.zeros((0, 0))), dtype=float)
+    if layout is None or cmd.shape[0] < 2 or tick.size != cmd.shape[0]:
+        return None
+    lo, hi = layout.angle_limits()
+    if not (math.isfinite(lo[k]) and math.isfinite(hi[k])):
+        return None
+    h = float(np.median(np.diff(tick)))
+    tol = 1e-9 * max(abs(lo[k]), abs(hi[k]), 1.0)
+    a = cmd[:, k]
+    return float(h * np.count_nonzero((a >= hi[k] - tol) | (a <= lo[k] + tol)))
 
 
 def per_thruster(result: Any) -> list[dict[str, Any]] | None:
@@ -90,10 +111,13 @@ def per_thruster(result: Any) -> list[dict[str, Any]] | None:
             "thrust_max_N": None if unit is None else _number(unit.shaft.thrust_max),
             "thrust_min_N": None if unit is None else _number(unit.shaft.thrust_min),
             "angle_min_rad": None, "angle_max_rad": None, "angle_travel_rad": None,
+            "angle_time_at_limit_s": None,
         }
-        if kind == "azimuth" and angle.size:
+        if kind in ("azimuth", "rudder") and angle.size:
             a = angle[:, k]
             rec.update(angle_min_rad=_number(np.min(a)), angle_max_rad=_number(np.max(a)),
                        angle_travel_rad=_number(np.sum(np.abs(np.diff(a)))))
+            rec["angle_time_at_limit_s"] = _angle_time_at_limit(layout, k, thr, t)
+
         out.append(rec)
     return out

@@ -1,4 +1,4 @@
-"""The thrusters of a layout as a loop block: shaft speeds and azimuth angles over a hold.
+"""The thrusters of a layout as a loop block: shaft speeds, azimuth and rudder angles over a hold.
 
 :class:`ThrusterDynamics` is the plant-side block between the allocation
 (:mod:`shiptrack.control.allocators`) and the hull.  Its state is each
@@ -13,9 +13,15 @@ thrusters); a tick's command is each thruster's thrust ``f_c`` (N) and angle
   (:func:`~shiptrack.world.thrusters.lag_rate_step`: ``n(s) = n_c* + (n_0 -
   n_c*) exp(-s/T_n)`` without an acceleration limit);
 * an azimuth's angle follows its slew-limited law in closed form (a ramp at
-  ``angle_rate``, then the lag; a pure slew for ``angle_time_constant = 0``);
+  ``angle_rate``, then the lag; a pure slew for ``angle_time_constant = 0``),
+  and so does a rudder's angle ``delta`` (``rudder_rate``,
+  ``rudder_time_constant``, the command clipped to ``|delta| <= rudder_max``);
 * the force on the hull is ``tau(s) = B(alpha(s)) T(n(s))`` with ``T(n) =
-  K_T n |n|`` (Fossen 2021, ch. 11.2; ``thrConfig.m``).
+  K_T n |n|`` (Fossen 2021, ch. 11.2; ``thrConfig.m``); a rudder-propeller's
+  column is ``b(delta(s))`` for forward thrust and ``[1, 0, -l_y]`` astern
+  (:meth:`~shiptrack.world.thrusters.RudderPropeller.force_column`: lift and
+  drag in the slipstream, inflow ``u_a = 0``; the force stays continuous at
+  ``T = 0``, where the shaft's zero crossing is already a kink).
 
 The loop evaluates :meth:`ThrusterSegment.__call__` at every stage of its
 integrator, so the thruster states are integrated with the plant exactly (their
@@ -36,11 +42,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from shiptrack.world.thrusters import (
     AzimuthThruster,
-    LayoutError,
     RudderPropeller,
     ThrusterLayout,
-    configuration_matrix,
     force_budget,
+    layout_force,
 )
 
 __all__ = ["ThrusterDynamics", "ThrusterState", "ThrusterCommand", "ThrusterSegment",
@@ -187,14 +192,24 @@ class ThrusterSegment:
         return total
 
 
+def _angle_dynamics(t) -> tuple[float, float]:
+    """``(time constant, rate limit)`` of a thruster's angle (a fixed one: ``(0, 0)``)."""
+    if isinstance(t, AzimuthThruster):
+        return t.angle_time_constant, t.angle_rate
+    if isinstance(t, RudderPropeller):
+        return t.rudder_time_constant, t.rudder_rate
+    return 0.0, 0.0
+
+
 @dataclass(frozen=True, eq=False)
 class ThrusterDynamics:
     """The thrusters of a :class:`~shiptrack.world.thrusters.ThrusterLayout` as a block.
 
     ``initial_state()`` is every shaft at rest at the layout's initial angles;
     ``segment(state, command, dt)`` is the hold (:class:`ThrusterSegment`).
-    Rudders are refused: their force depends on the inflow (the loop does not
-    run them yet).  A shaft without ``kq_*`` has NaN power.
+    A rudder's angle is its ``angle`` (rad); its force is that of
+    :func:`~shiptrack.world.thrusters.layout_force` (slipstream inflow only).
+    A shaft without ``kq_*`` has NaN power.
     """
 
     layout: ThrusterLayout
@@ -203,10 +218,6 @@ class ThrusterDynamics:
     def __post_init__(self):
         if not isinstance(self.layout, ThrusterLayout):
             raise TypeError(f"layout must be a ThrusterLayout, got {type(self.layout).__name__}")
-        rudders = [t.name for t in self.layout.thrusters if isinstance(t, RudderPropeller)]
-        if rudders:
-            raise LayoutError(f"thrusters: the sampled loop does not run rudders yet "
-                              f"({', '.join(rudders)})")
         th = self.layout.thrusters
         nan = float("nan")
         arrays = dict(
@@ -221,10 +232,8 @@ class ThrusterDynamics:
             _kq_r=np.array([nan if t.shaft.kq_reverse is None else t.shaft.kq_reverse
                             for t in th]),
             # a fixed thruster: an angle that never moves (rate 0, no lag)
-            _angle_T=np.array([t.angle_time_constant if isinstance(t, AzimuthThruster) else 0.0
-                               for t in th]),
-            _angle_r=np.array([t.angle_rate if isinstance(t, AzimuthThruster) else 0.0
-                               for t in th]),
+            _angle_T=np.array([_angle_dynamics(t)[0] for t in th]),
+            _angle_r=np.array([_angle_dynamics(t)[1] for t in th]),
         )
         for name, value in arrays.items():
             object.__setattr__(self, name, value)
@@ -247,8 +256,10 @@ class ThrusterDynamics:
                              angle=self.layout.angles())
 
     def force(self, thrust: ArrayLike, angle: ArrayLike) -> Array:
-        """``B(alpha) f`` (N, N, N m) for thrusts ``f`` (N) at angles ``alpha`` (rad)."""
-        return configuration_matrix(self.layout, angle) @ np.asarray(thrust, dtype=float)
+        """``B(alpha) f`` (N, N, N m) for thrusts ``f`` (N) at angles ``alpha`` (rad); a
+        rudder's column by the sign of its thrust
+        (:func:`~shiptrack.world.thrusters.layout_force`)."""
+        return layout_force(self.layout, thrust, angle)
 
     def speed_command(self, thrust: ArrayLike) -> Array:
         """The shaft speed for each commanded thrust (inverse of ``K_T n|n|``), rev/s."""
@@ -256,12 +267,15 @@ class ThrusterDynamics:
                          for t, f in zip(self.layout.thrusters, np.asarray(thrust, float))])
 
     def angle_command(self, state: ThrusterState, angle: ArrayLike) -> Array:
-        """Each azimuth's angle target in the frame of its angle (shorter way, or clipped)."""
+        """Each azimuth's angle target in the frame of its angle (shorter way, or clipped);
+        each rudder's command clipped to ``[-rudder_max, rudder_max]``."""
         out = np.asarray(state.angle, dtype=float).copy()
         a = np.asarray(angle, dtype=float)
         for i, t in enumerate(self.layout.thrusters):
             if isinstance(t, AzimuthThruster):
                 out[i] = t.angle_target(float(state.angle[i]), float(a[i]))
+            elif isinstance(t, RudderPropeller):
+                out[i] = min(max(float(a[i]), -t.rudder_max), t.rudder_max)
         return out
 
     def at_limit(self, command: ThrusterCommand) -> NDArray[np.bool_]:

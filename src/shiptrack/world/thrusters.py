@@ -1,8 +1,8 @@
 """Thruster models and layouts: shafts, azimuths, rudders, configuration matrix.
 
-Not yet wired into the sampled loops (issue 20): these are standalone models
-with explicit state, for the allocation of :mod:`shiptrack.control.allocation`
-and for a later thruster block.  See ``docs/thrusters.md``.
+Models with explicit state, for the allocation of
+:mod:`shiptrack.control.allocation` and the loop block of
+:mod:`shiptrack.world.propulsion`.  See ``docs/thrusters.md``.
 
 Units
 -----
@@ -36,12 +36,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "LayoutError", "Shaft", "MainPropeller", "TunnelThruster", "AzimuthThruster",
     "RudderPropeller", "ThrusterLayout", "lag_rate_step", "lag_rate", "per_rpm2",
-    "configuration_column", "configuration_matrix", "force_budget", "force_rate_budget",
+    "configuration_column", "configuration_matrix", "layout_force", "allocation_matrix",
+    "force_budget", "force_rate_budget",
     "parse_layout",
     "supply_vessel_layout", "THRUSTER_KEYS",
 ]
@@ -315,9 +316,15 @@ class RudderPropeller:
       drag ``D_R = 1/2 rho A_R (C_D0 + C_L,delta delta^2) U_R^2``;
     * ``tau = [T - D_R, L, -l_y (T - D_R) + l_x L]``.
 
-    Not part of the allocation's configuration matrix (its force is not
-    linear in the thrust); :func:`configuration_matrix` uses the propeller's
-    column ``[1, 0, -l_y]`` at zero rudder.
+    :func:`configuration_matrix` (the rank check, :func:`force_budget`) uses
+    the propeller's column ``[1, 0, -l_y]``.  In the loops and the allocators
+    the inflow is the slipstream alone (``u_a = 0``, the bollard or low-speed
+    case): then ``U_R^2 = 8 T/(rho pi D_p^2)`` and ``1/2 rho A_R U_R^2 =
+    kappa T`` with ``kappa = A_R / A_p = 4 A_R / (pi D_p^2)`` (the actuator
+    disk's far-wake dynamic pressure is ``T / A_p``), so the force is linear
+    in the thrust along a direction set by the rudder angle:
+    ``tau = b(delta) T`` for ``T > 0`` (:meth:`force_per_thrust`), and
+    ``[1, 0, -l_y] T`` astern (no inflow over the rudder: no lift, no drag).
     """
 
     name: str
@@ -361,6 +368,34 @@ class RudderPropeller:
         """``U_R^2`` (m^2/s^2), momentum theory (see the class docstring)."""
         extra = 8.0 * thrust / (self.rho * math.pi * self.propeller_diameter ** 2)
         return float(u_a * u_a + max(extra, 0.0))
+
+    @property
+    def slipstream_gain(self) -> float:
+        """``kappa = A_R / A_p = 4 A_R / (pi D_p^2)``: the rudder's dynamic pressure
+        ``1/2 rho A_R U_R^2`` over the thrust ``T`` when ``u_a = 0`` (dimensionless)."""
+        return 4.0 * self.rudder_area / (math.pi * self.propeller_diameter ** 2)
+
+    def force_per_thrust(self, delta: float) -> Array:
+        """``b(delta)``: the force per newton of forward thrust with ``u_a = 0``.
+
+        ``b = [1 - kappa (C_D0 + C_L delta^2), kappa C_L delta, -l_y b_x + l_x b_y]``
+        (``kappa``: :attr:`slipstream_gain`; :meth:`generalized_force` divided by
+        ``T``), dimensionless, dimensionless, m.
+        """
+        k = self.slipstream_gain
+        bx = 1.0 - k * (self.drag_coefficient + self.lift_slope * delta * delta)
+        by = k * self.lift_slope * delta
+        return np.array([bx, by, -self.l_y * bx + self.l_x * by])
+
+    def force_per_thrust_derivative(self, delta: float) -> Array:
+        """``d b / d delta = kappa C_L [-2 delta, 1, 2 l_y delta + l_x]``."""
+        kc = self.slipstream_gain * self.lift_slope
+        return np.array([-2.0 * kc * delta, kc, 2.0 * self.l_y * kc * delta + self.l_x * kc])
+
+    def force_column(self, thrust: float, delta: float) -> Array:
+        """The force per thrust for a thrust of this sign: :meth:`force_per_thrust` for
+        ``T > 0``, ``[1, 0, -l_y]`` for ``T <= 0`` (astern: no rudder force)."""
+        return self.force_per_thrust(delta) if thrust > 0.0 else self.column()
 
     def generalized_force(self, n: float, delta: float, u_a: float = 0.0) -> Array:
         """``tau = [T - D_R, L, -l_y (T - D_R) + l_x L]`` (N, N, N m)."""
@@ -431,6 +466,28 @@ class ThrusterLayout:
     def azimuth_index(self) -> tuple[int, ...]:
         return tuple(i for i, t in enumerate(self.thrusters) if isinstance(t, AzimuthThruster))
 
+    @property
+    def steered_index(self) -> tuple[int, ...]:
+        """Thrusters whose angle the allocation steers: azimuths and rudders, in order."""
+        return tuple(i for i, t in enumerate(self.thrusters)
+                     if isinstance(t, (AzimuthThruster, RudderPropeller)))
+
+    def angle_limits(self) -> tuple[Array, Array]:
+        """``(angle_min, angle_max)`` per thruster, rad: an azimuth's range (``-inf``,
+        ``inf``: free), a rudder's ``-/+ rudder_max``, ``(0, 0)`` for fixed thrusters."""
+        lo, hi = [], []
+        for t in self.thrusters:
+            if isinstance(t, AzimuthThruster):
+                lo.append(t.angle_min)
+                hi.append(t.angle_max)
+            elif isinstance(t, RudderPropeller):
+                lo.append(-t.rudder_max)
+                hi.append(t.rudder_max)
+            else:
+                lo.append(0.0)
+                hi.append(0.0)
+        return np.array(lo, dtype=float), np.array(hi, dtype=float)
+
     def angles(self) -> Array:
         """Initial angles (rad): the azimuths' ``angle``, 0 for the others."""
         return np.array([getattr(t, "angle", 0.0) if isinstance(t, AzimuthThruster) else 0.0
@@ -450,6 +507,33 @@ def configuration_matrix(layout: ThrusterLayout, angles=None) -> Array:
     """
     a = layout.angles() if angles is None else np.asarray(angles, dtype=float)
     return np.column_stack([t.column(float(a[i])) for i, t in enumerate(layout.thrusters)])
+
+
+def layout_force(layout: ThrusterLayout, thrust: ArrayLike, angles: ArrayLike) -> Array:
+    """The force on the hull ``sum_i tau_i(f_i, alpha_i)`` (N, N, N m).
+
+    ``B(alpha) f`` for mains, tunnels and azimuths; a rudder-propeller gives
+    ``b(delta) f`` for ``f > 0`` and ``[1, 0, -l_y] f`` astern
+    (:meth:`RudderPropeller.force_column`; inflow ``u_a = 0``).
+    """
+    f = np.asarray(thrust, dtype=float)
+    a = np.asarray(angles, dtype=float)
+    out = np.zeros(3)
+    for i, t in enumerate(layout.thrusters):
+        if isinstance(t, RudderPropeller):
+            out += t.force_column(float(f[i]), float(a[i])) * f[i]
+        else:
+            out += t.column(float(a[i])) * f[i]
+    return out
+
+
+def allocation_matrix(layout: ThrusterLayout, angles=None) -> Array:
+    """The force per thrust the allocators use (3 x r): :func:`configuration_matrix`
+    with each rudder's forward column ``b(delta)`` (:meth:`RudderPropeller.force_per_thrust`)
+    at its angle; exact for every thrust except a rudder's astern thrust."""
+    a = layout.angles() if angles is None else np.asarray(angles, dtype=float)
+    return np.column_stack([t.force_per_thrust(float(a[i])) if isinstance(t, RudderPropeller)
+                            else t.column(float(a[i])) for i, t in enumerate(layout.thrusters)])
 
 
 def _azimuth_extent(t: AzimuthThruster, axis: int, f_lo: float, f_hi: float) -> tuple[float, float]:

@@ -282,8 +282,8 @@ def thrusters_reason(allocator: Any, thrusters: Any) -> str | None:
     """Why the compiled loop cannot run a thruster layout's blocks, or None.
 
     The thrusters must be exactly :class:`~shiptrack.world.propulsion.ThrusterDynamics`
-    (main, tunnel and azimuth thrusters, at most ``R_MAX``), the allocator a built-in one
-    (:class:`~shiptrack.control.allocators.QPAllocation`,
+    (main, tunnel, azimuth and rudder thrusters, at most ``R_MAX``), the allocator a
+    built-in one (:class:`~shiptrack.control.allocators.QPAllocation`,
     :class:`~shiptrack.control.allocators.PseudoInverseAllocation`, by exact type) or a
     block with ``compiled()`` (the controller's signature: demand in, thrusts then angles
     out).

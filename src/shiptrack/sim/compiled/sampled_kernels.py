@@ -117,6 +117,7 @@ from numba import njit, prange, types
 
 from shiptrack.sim.compiled.blocks.propulsion import NT as _NT
 from shiptrack.sim.compiled.blocks.propulsion import begin_segment as thruster_begin_segment
+from shiptrack.sim.compiled.blocks.propulsion import command_force as thruster_command_force
 from shiptrack.sim.compiled.blocks.propulsion import energy as thruster_energy
 from shiptrack.sim.compiled.blocks.propulsion import force_at as thruster_force
 from shiptrack.sim.compiled.blocks.propulsion import kinks as thruster_kinks
@@ -1465,25 +1466,7 @@ def begin_thrusters(row: np.ndarray, p: np.ndarray, command: np.ndarray, io: np.
     if row.size < O_THR + 3 + N_THR_COLS * r:
         return
     # the allocated force B(alpha_c) f_c, at the commanded angles
-    X = 0.0
-    Y = 0.0
-    N = 0.0
-    for i in range(r):
-        b = _NT * i
-        kind = tp[b + 12]
-        f = tc[i]
-        if kind == 0.0:
-            X += f
-            N -= tp[b + 11] * f
-        elif kind == 1.0:
-            Y += f
-            N += tp[b + 10] * f
-        else:
-            ca = math.cos(ac[i])
-            sa = math.sin(ac[i])
-            X += ca * f
-            Y += sa * f
-            N += (tp[b + 10] * sa - tp[b + 11] * ca) * f
+    X, Y, N = thruster_command_force(tp, r, tc, ac)
     row[O_THR] = X
     row[O_THR + 1] = Y
     row[O_THR + 2] = N

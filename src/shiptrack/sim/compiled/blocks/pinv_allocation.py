@@ -3,7 +3,9 @@
 The readable form is :class:`shiptrack.control.allocators.PseudoInverseAllocation`:
 ``f = clip(W^-1 B^T (B W^-1 B^T)^+ tau, max(f_min, f_0 - fdot h), min(f_max, f_0 +
 fdot h))`` at the layout's fixed angles (Fossen 2021 ch. 11.2; MSS
-``allocPseudoinverse.m``).  The angles never change, so the ``r x 3`` matrix
+``allocPseudoinverse.m``; rudders amidships, their forward column ``b(0)``,
+:func:`~shiptrack.world.thrusters.allocation_matrix`).  The angles never change, so the
+``r x 3`` matrix
 ``P = W^-1 B^T (B W^-1 B^T)^+`` is formed once, by the readable allocator's own
 arithmetic (:func:`pack`), and :func:`step` is ``P tau`` and the two clips.
 
@@ -52,11 +54,11 @@ def step(state: np.ndarray, y: np.ndarray, t: float, params: np.ndarray,
 
 def pack(block: Any) -> np.ndarray:
     """``params`` of a ``PseudoInverseAllocation`` (module docstring)."""
-    from shiptrack.world.thrusters import configuration_matrix
+    from shiptrack.world.thrusters import allocation_matrix
 
     L = block.layout
     r = len(L.thrusters)
-    B = configuration_matrix(L, L.angles())
+    B = allocation_matrix(L, L.angles())
     w_inv = 1.0 / (np.ones(r) if block.weights is None else np.asarray(block.weights, float))
     P = w_inv[:, None] * (B.T @ np.linalg.pinv((B * w_inv) @ B.T))
     lo, hi = L.thrust_limits()

@@ -7,7 +7,10 @@ speed and the azimuth angle in the closed form of the first-order, rate-limited 
 (:func:`lag_value`, the scalar twin of
 :func:`~shiptrack.world.propulsion.lag_response`), thrust ``T = K_T n|n|``, the force
 ``B(alpha) T`` (columns ``[1, 0, -l_y]``, ``[0, 1, l_x]``, ``[cos a, sin a,
-l_x sin a - l_y cos a]``; Fossen 2021 ch. 11.2, ``thrConfig.m``), shaft power
+l_x sin a - l_y cos a]``; Fossen 2021 ch. 11.2, ``thrConfig.m``; a rudder-propeller's
+``b(delta) = [1 - kappa (C_D0 + C_L delta^2), kappa C_L delta, -l_y b_x + l_x b_y]`` for
+forward thrust and ``[1, 0, -l_y]`` astern,
+:meth:`~shiptrack.world.thrusters.RudderPropeller.force_column`), shaft power
 ``2 pi K_Q |n|^3``, the hold's kinks (ramp ends, shaft zero crossings) and its
 energy by 8-point Gauss-Legendre per smooth piece.
 
@@ -24,10 +27,16 @@ import math
 import numpy as np
 from numba import njit
 
-from shiptrack.world.thrusters import AzimuthThruster, MainPropeller, TunnelThruster
+from shiptrack.world.thrusters import (
+    AzimuthThruster,
+    MainPropeller,
+    RudderPropeller,
+    TunnelThruster,
+)
 
 __all__ = ["NT", "pack", "lag_value", "ramp_end", "zero_crossing", "begin_segment",
-           "state_at", "force_at", "power_at", "kinks", "energy", "GL_X", "GL_W"]
+           "state_at", "force_at", "command_force", "power_at", "kinks", "energy", "GL_X",
+           "GL_W"]
 
 # per thruster, offsets in a block of NT numbers
 T_TN = 0      # shaft time constant, s
@@ -38,15 +47,18 @@ T_KTF = 4     # thrust coefficients, N/(rev/s)^2
 T_KTR = 5
 T_KQF = 6     # torque coefficients, N m/(rev/s)^2 (NaN: none)
 T_KQR = 7
-T_AT = 8      # angle time constant, s
-T_AR = 9      # angle rate limit, rad/s (0: fixed thruster)
+T_AT = 8      # angle time constant, s (a rudder's rudder_time_constant)
+T_AR = 9      # angle rate limit, rad/s (0: fixed thruster; a rudder's rudder_rate)
 T_LX = 10     # position, m
 T_LY = 11
-T_KIND = 12   # 0 main, 1 tunnel, 2 azimuth
+T_KIND = 12   # 0 main, 1 tunnel, 2 azimuth, 3 rudder behind a propeller
 T_FREE = 13   # azimuth: 1 free rotation
-T_AMIN = 14   # azimuth angle range, rad
+T_AMIN = 14   # azimuth angle range, rad (a rudder: -/+ rudder_max)
 T_AMAX = 15
-NT = 16
+T_KAPPA = 16  # rudder: slipstream gain kappa = A_R / A_p
+T_CL = 17     # rudder: lift slope C_L,delta, 1/rad
+T_CD = 18     # rudder: drag coefficient C_D0
+NT = 19
 
 #: Gauss-Legendre nodes and weights on [0, 1] (those of ``shiptrack.world.propulsion``).
 _X, _W = np.polynomial.legendre.leggauss(8)
@@ -70,13 +82,17 @@ def pack(dynamics) -> np.ndarray:
             b[T_KIND], b[T_AT], b[T_AR] = 2.0, t.angle_time_constant, t.angle_rate
             b[T_FREE] = 1.0 if t.free_rotation else 0.0
             b[T_AMIN], b[T_AMAX] = t.angle_min, t.angle_max
+        elif isinstance(t, RudderPropeller):
+            b[T_KIND], b[T_AT], b[T_AR] = 3.0, t.rudder_time_constant, t.rudder_rate
+            b[T_AMIN], b[T_AMAX] = -t.rudder_max, t.rudder_max
+            b[T_KAPPA], b[T_CL], b[T_CD] = t.slipstream_gain, t.lift_slope, t.drag_coefficient
         elif isinstance(t, TunnelThruster):
             b[T_KIND] = 1.0
         elif isinstance(t, MainPropeller):
             b[T_KIND] = 0.0
         else:
-            raise TypeError(f"thrusters: the compiled loop runs main, tunnel and azimuth "
-                            f"thrusters, got {type(t).__name__} ({t.name})")
+            raise TypeError(f"thrusters: the compiled loop runs main, tunnel, azimuth and "
+                            f"rudder thrusters, got {type(t).__name__} ({t.name})")
     return out
 
 
@@ -152,8 +168,8 @@ def begin_segment(params: np.ndarray, r: int, speed: np.ndarray, angle: np.ndarr
         seg[1, i] = min(max(n, params[b + T_NMIN]), params[b + T_NMAX])
         seg[2, i] = angle[i]
         a = angle[i]
-        if params[b + T_KIND] == 2.0:
-            if params[b + T_FREE] != 0.0:
+        if params[b + T_KIND] >= 2.0:
+            if params[b + T_KIND] == 2.0 and params[b + T_FREE] != 0.0:
                 d = angle_cmd[i] - a
                 a = a + ((d + math.pi) % (2.0 * math.pi) - math.pi)
             else:
@@ -196,19 +212,53 @@ def force_at(params: np.ndarray, r: int, seg: np.ndarray, s: float) -> tuple[flo
         n = _speed(params, b, seg, i, s)
         f = (params[b + T_KTF] if n >= 0 else params[b + T_KTR]) * n * abs(n)
         kind = params[b + T_KIND]
-        if kind == 0.0:
-            X += f
-            N -= params[b + T_LY] * f
-        elif kind == 1.0:
-            Y += f
-            N += params[b + T_LX] * f
-        else:
-            a = _angle(params, b, seg, i, s)
-            c = math.cos(a)
-            sn = math.sin(a)
-            X += c * f
-            Y += sn * f
-            N += (params[b + T_LX] * sn - params[b + T_LY] * c) * f
+        a = _angle(params, b, seg, i, s) if kind >= 2.0 else 0.0
+        c0, c1, c2 = _column(params, b, f, a)
+        X += c0 * f
+        Y += c1 * f
+        N += c2 * f
+    return X, Y, N
+
+
+@njit(cache=True, inline="always")
+def _column(params: np.ndarray, b: int, f: float, a: float) -> tuple[float, float, float]:
+    """The force per thrust of the thruster at ``params[b:]`` for thrust ``f`` at angle ``a``
+    [``ThrusterDynamics.force``: ``configuration_matrix``, ``RudderPropeller.force_column``]."""
+    kind = params[b + T_KIND]
+    lx = params[b + T_LX]
+    ly = params[b + T_LY]
+    if kind == 0.0:
+        return 1.0, 0.0, -ly
+    if kind == 1.0:
+        return 0.0, 1.0, lx
+    if kind == 2.0:
+        c = math.cos(a)
+        sn = math.sin(a)
+        return c, sn, lx * sn - ly * c
+    if f <= 0.0:                      # a rudder astern: no inflow, no rudder force
+        return 1.0, 0.0, -ly
+    k = params[b + T_KAPPA]
+    cl = params[b + T_CL]
+    bx = 1.0 - k * (params[b + T_CD] + cl * a * a)
+    by = k * cl * a
+    return bx, by, -ly * bx + lx * by
+
+
+@njit(cache=True)
+def command_force(params: np.ndarray, r: int, thrust: np.ndarray, angle: np.ndarray
+                  ) -> tuple[float, float, float]:
+    """The force the commands would give if met, ``sum_i col_i(f_i, alpha_i) f_i`` (N, N,
+    N m) [``ThrusterDynamics.force`` of the commands, the loop's ``tau_allocated``]."""
+    X = 0.0
+    Y = 0.0
+    N = 0.0
+    for i in range(r):
+        b = NT * i
+        f = thrust[i]
+        c0, c1, c2 = _column(params, b, f, angle[i])
+        X += c0 * f
+        Y += c1 * f
+        N += c2 * f
     return X, Y, N
 
 
