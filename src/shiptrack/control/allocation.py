@@ -110,7 +110,7 @@ from shiptrack.world.thrusters import (
 
 __all__ = ["PseudoInverseAllocator", "QPAllocator", "AllocatorState", "Allocation",
            "AllocationQP", "ALLOCATION_SIGNALS", "ALLOCATION_COSTS", "POWER_FLOOR",
-           "RUDDER_FLOOR", "power_coefficients", "power_weights", "rudder_sides"]
+           "RUDDER_FLOOR", "SIDE_TOL", "power_coefficients", "power_weights", "rudder_sides"]
 
 Array = NDArray[np.float64]
 
@@ -131,6 +131,10 @@ POWER_FLOOR = 0.01
 #: The thrust a rudder's angle is linearised about, at least, as a fraction of ``f_scale``:
 #: ``f_lin = max(f_0, RUDDER_FLOOR f_scale)`` (module docstring).
 RUDDER_FLOOR = 0.1
+#: A rudder-propeller's thrust within ``SIDE_TOL f_scale`` of zero counts as zero (idle):
+#: the side of the next tick, and an idle one put astern, are decided on this margin, so
+#: rounding (``1e-25`` against ``0``) decides nothing.
+SIDE_TOL = 1e-9
 
 
 def power_coefficients(layout: ThrusterLayout) -> tuple[Array, Array]:
@@ -182,8 +186,11 @@ def _tau(tau: ArrayLike) -> Array:
 
 def rudder_sides(layout: ThrusterLayout, thrust: ArrayLike) -> Array:
     """Each thruster's side for the next tick: the sign of its last thrust (+1 ahead, -1
-    astern, 0 at zero: open), read for rudder-propellers only."""
-    return np.sign(np.asarray(thrust, dtype=float))
+    astern, 0 within ``SIDE_TOL f_scale`` of zero: open), read for rudder-propellers only."""
+    lo, hi = layout.thrust_limits()
+    tol = SIDE_TOL * np.maximum(-lo, hi)
+    f = np.asarray(thrust, dtype=float)
+    return np.where(f > tol, 1.0, np.where(f < -tol, -1.0, 0.0))
 
 
 def _angle_gain(t, a0: float, f0: float, side: float, f_scale: float) -> Array:
@@ -467,10 +474,10 @@ class QPAllocator:
         side = rudder_sides(L, np.clip(np.asarray(state.thrust, dtype=float), lo, hi))
         idle = [i for i, t in enumerate(L.thrusters)
                 if isinstance(t, RudderPropeller) and side[i] == 0]
-        if not any(z[i] < 0.0 for i in idle):
+        if not any(z[i] < -SIDE_TOL for i in idle):
             return z, p
         best = None
-        for astern in ((), tuple(i for i in idle if z[i] < 0.0)):
+        for astern in ((), tuple(i for i in idle if z[i] < -SIDE_TOL)):
             trial = side.copy()
             for i in idle:
                 trial[i] = -1.0 if i in astern else 1.0

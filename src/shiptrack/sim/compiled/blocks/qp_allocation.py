@@ -52,7 +52,8 @@ H_PBAR = 7     # mean full power (power-aware weights), W
 H_EPS = 8      # floor of |f_0| / f_scale (power-aware weights)
 H_WR = 9       # rudder weight (a rudder's w_a)
 H_FLOOR = 10   # RUDDER_FLOOR: a rudder's linearisation thrust, at least, over f_scale
-N_HEAD = 11
+H_STOL = 11    # SIDE_TOL: a rudder's thrust within it of zero (over f_scale) is idle
+N_HEAD = 12
 
 Q_KIND = 0     # 0 main, 1 tunnel, 2 azimuth, 3 rudder behind a propeller
 Q_LX = 1
@@ -361,7 +362,8 @@ def step(state: np.ndarray, y: np.ndarray, t: float, params: np.ndarray,
     for i in range(r):
         b = N_HEAD + NQ * i
         f0 = min(max(state[i], params[b + Q_LO]), params[b + Q_HI])
-        side[i] = 1.0 if f0 > 0.0 else (-1.0 if f0 < 0.0 else 0.0)
+        tol = params[H_STOL] * params[b + Q_FS]
+        side[i] = 1.0 if f0 > tol else (-1.0 if f0 < -tol else 0.0)
         first[i] = side[i]
     build(state, y, params, side, H, q, lo, hi, z, w, A)
     it = box_qp(H, q, lo, hi, z, W, n, L, rhs, g, idx, max_iter)
@@ -369,7 +371,8 @@ def step(state: np.ndarray, y: np.ndarray, t: float, params: np.ndarray,
     total = max(it, 0)
     for i in range(r):
         neg[i] = 0.0
-        if params[N_HEAD + NQ * i + Q_KIND] == 3.0 and first[i] == 0.0 and z[i] < 0.0:
+        if (params[N_HEAD + NQ * i + Q_KIND] == 3.0 and first[i] == 0.0
+                and z[i] < -params[H_STOL]):
             neg[i] = 1.0
             idle = True
     if idle:
@@ -420,7 +423,7 @@ def step(state: np.ndarray, y: np.ndarray, t: float, params: np.ndarray,
 def pack(block: Any) -> np.ndarray:
     """``params`` of a :class:`~shiptrack.control.allocators.QPAllocation` (module docstring),
     from its :class:`~shiptrack.control.allocation.QPAllocator`'s own scales and weights."""
-    from shiptrack.control.allocation import POWER_FLOOR, RUDDER_FLOOR
+    from shiptrack.control.allocation import POWER_FLOOR, RUDDER_FLOOR, SIDE_TOL
     from shiptrack.world.thrusters import (
         AzimuthThruster,
         MainPropeller,
@@ -437,7 +440,7 @@ def pack(block: Any) -> np.ndarray:
     head[H_R], head[H_NAZ], head[H_DT] = r, len(L.steered_index), solver.dt
     head[H_WS], head[H_WC], head[H_WA] = (solver.slack_weight, solver.change_weight,
                                           solver.angle_weight)
-    head[H_WR], head[H_FLOOR] = solver.rudder_weight, RUDDER_FLOOR
+    head[H_WR], head[H_FLOOR], head[H_STOL] = solver.rudder_weight, RUDDER_FLOOR, SIDE_TOL
     if power is not None:
         head[H_POWER] = 1.0
         head[H_PBAR] = float(np.mean(power[0] * f_scale ** 1.5))
