@@ -188,6 +188,18 @@ def test_the_pseudo_inverse_keeps_the_rudders_amidships():
                                rtol=1e-12, atol=1e-12)
 
 
+def test_a_zero_rudder_weight_is_refused_naming_the_key():
+    """Astern a rudder's angle has no gain: with no weight on its change the QP has no
+    unique solution (DAQP fails), so 0 is refused."""
+    from shiptrack.io.schema import ScenarioError
+
+    with pytest.raises(ValueError, match="rudder_weight must be a finite number > 0"):
+        QPAllocation(CS2, H, rudder_weight=0.0)
+    with pytest.raises(ScenarioError) as err:
+        shiptrack.load_scenario(SCENARIO, overrides={"allocation.rudder_weight": 0.0})
+    assert err.value.where == "allocation.rudder_weight"
+
+
 # --------------------------------------------------------------------------- metrics
 def test_rudder_metrics_against_the_signals():
     class _Result:   # the fields per_thruster reads, written by hand

@@ -315,7 +315,8 @@ class QPAllocator:
     rudder_weight : float
         ``w_a`` of a rudder's angle change over its largest tick value (a larger
         default than the azimuths': the damping that keeps the linearised rudder
-        steps from cycling, module docstring).
+        steps from cycling, module docstring); > 0: astern a rudder's angle has no
+        gain, and a zero weight would leave the QP without a unique solution.
     cost : str
         ``"thrust"`` (fixed ``w_i``) or ``"power"`` (power-aware ``w_i`` about the
         last commands, :func:`power_weights`; needs ``kq_forward`` on every shaft).
@@ -336,8 +337,9 @@ class QPAllocator:
             raise ValueError(f"dt must be a finite number > 0 s, got {self.dt!r}")
         for key in ("slack_weight", "change_weight", "angle_weight", "rudder_weight"):
             v = getattr(self, key)
-            if not (math.isfinite(v) and v >= 0) or (key == "slack_weight" and v <= 0):
-                low = "> 0" if key == "slack_weight" else ">= 0"
+            strict = key in ("slack_weight", "rudder_weight")
+            if not (math.isfinite(v) and v >= 0) or (strict and v <= 0):
+                low = "> 0" if strict else ">= 0"
                 raise ValueError(f"{key} must be a finite number {low}, got {v!r}")
         r = len(self.layout.thrusters)
         w = np.ones(r) if self.thrust_weights is None else np.asarray(self.thrust_weights, float)

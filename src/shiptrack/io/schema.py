@@ -561,8 +561,9 @@ KEYS: dict[str, Key] = {
            'allocation.type = "qp".', low=0.0, high=1e6),
         _s("allocation.rudder_weight", "float", 1.0, "",
            "Weight on each rudder's angle change over its largest tick value, "
-           'allocation.type = "qp" (damps the linearised rudder steps, docs/thrusters.md).',
-           low=0.0, high=1e6),
+           'allocation.type = "qp" (damps the linearised rudder steps, docs/thrusters.md; '
+           "> 0: astern a rudder's angle has no effect, and 0 leaves its angle undetermined).",
+           low=0.0, strict=True, high=1e6),
         _s("allocation.thrust_weight", "float", 1.0, "",
            'Weight w_i of every normalised thrust f_i / f_max,i, allocation.type = "qp" (one '
            "value for all thrusters).", low=0.0, strict=True, high=1e6),
