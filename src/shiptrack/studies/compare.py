@@ -668,18 +668,10 @@ def compare(
     import pandas as pd
 
     from shiptrack.io.scenario import load_scenario
-    from shiptrack.io.tuned import ran_gains
-    from shiptrack.sim.labelled import engine_label
-    from shiptrack.sim.metrics import evaluate
     from shiptrack.sim.metrics import names as metric_names
-    from shiptrack.studies.compare_report import group_of
 
     names = check_names(list(names))
-    if seeds is not None and (isinstance(seeds, bool) or not isinstance(seeds, int)
-                              or not 1 <= seeds <= MAX_SEEDS):
-        raise ScenarioError("--seeds", f"must be an integer in [1, {MAX_SEEDS}], got {seeds!r:.40}")
-    if isinstance(batch_seed, bool) or not isinstance(batch_seed, int) or batch_seed < 0:
-        raise ScenarioError("--batch-seed", f"must be an integer >= 0, got {batch_seed!r:.40}")
+    _check_counts(seeds, batch_seed)
     user = _parse_overrides(overrides)
     for n in names:
         clash = sorted(set(user) & set(spec_of(n).overrides))
@@ -711,10 +703,44 @@ def compare(
     comp = Comparison(str(scenario), names, reference, plan, user, None,
                       transient=float(base.report.transient), tuning=tuning,
                       tune=bool(here))
+    own, words = _name_overrides(comp, names, tuning, here, base.config)
+    built = {n: build_scenarios(scenario, n, user, plan, own[n]) for n in names}
+    start = time.perf_counter()
+    rows = _run_all(comp, built, words, plan, progress)
+    comp.wall_s = time.perf_counter() - start
+    cols = ["controller", "seed", "group", *plan.keys, "status", "t_end_s", "engine",
+            "tuning", "gains", *metric_names()]
+    df = pd.DataFrame(rows, columns=cols)
+    comp.rows = df
+    if out is not None:
+        write_outputs(comp, Path(out), figures=figures)
+    return comp
+
+
+def _check_counts(seeds: Any, batch_seed: Any) -> None:
+    """``--seeds`` in ``[1, MAX_SEEDS]`` (or None) and ``--batch-seed >= 0``, as integers."""
+    if seeds is not None and (isinstance(seeds, bool) or not isinstance(seeds, int)
+                              or not 1 <= seeds <= MAX_SEEDS):
+        raise ScenarioError("--seeds", f"must be an integer in [1, {MAX_SEEDS}], got {seeds!r:.40}")
+    if isinstance(batch_seed, bool) or not isinstance(batch_seed, int) or batch_seed < 0:
+        raise ScenarioError("--batch-seed", f"must be an integer >= 0, got {batch_seed!r:.40}")
+
+
+def _name_overrides(comp: Comparison, names: Sequence[str], tuning: str | None,
+                    here: Mapping[str, Mapping[str, Any]],
+                    config: Mapping[str, Any]) -> tuple[dict[str, dict[str, Any]], dict[str, str]]:
+    """Per name, the keys it runs with and its tuning word (:func:`controller_overrides`).
+
+    A name tuned here (``compare --tune``) runs the gains found (``here``); a name run
+    ``"tuned"`` reads its stored gains.  Either records its tuning path in
+    ``comp.paths``.
+    """
+    from shiptrack.io.tuned import entry
+
     own: dict[str, dict[str, Any]] = {}
     words: dict[str, str] = {}
     for n in names:
-        own[n], words[n] = controller_overrides(n, tuning, base.config)
+        own[n], words[n] = controller_overrides(n, tuning, config)
         if n in here:
             own[n] = {**{k: v for k, v in spec_of(n).overrides.items()
                          if k != "controller.tuning"}, **here[n]["gains"],
@@ -722,27 +748,35 @@ def compare(
             words[n] = "tuned here (compare --tune)"
             comp.paths[n] = list(here[n]["path"])
         elif words[n] == "tuned":
-            from shiptrack.io.tuned import entry
-
-            got = entry(dict(base.config), n)
+            got = entry(dict(config), n)
             if got is not None and got.get("path"):
                 comp.paths[n] = got["path"]
-    built = {n: build_scenarios(scenario, n, user, plan, own[n]) for n in names}
+    return own, words
+
+
+def _run_all(comp: Comparison, built: Mapping[str, list], words: Mapping[str, str],
+             plan: Any, progress: Callable[[int, int], None] | None) -> list[dict[str, Any]]:
+    """Run every name's scenarios; one row per run (controller, seed, seed keys, status,
+    engine, tuning, gains and the metrics), with ``comp``'s per-name records filled."""
+    from shiptrack.io.tuned import ran_gains
+    from shiptrack.sim.labelled import engine_label
+    from shiptrack.sim.metrics import evaluate
+    from shiptrack.studies.compare_report import group_of
+
     total = sum(len(v) for v in built.values())
     rows: list[dict[str, Any]] = []
     done = 0
-    start = time.perf_counter()
-    for n in names:
+    for n, scenarios in built.items():
         def hook(k: int, _total: int, _base: int = done) -> None:
             if progress is not None:
                 progress(_base + k, total)
 
-        results, how = _simulate(built[n], hook)
+        results, how = _simulate(scenarios, hook)
         comp.how[n] = how
         comp.runs[n] = results[0]
-        comp.gains[n] = {"tuning": words[n], "gains": ran_gains(built[n][0].config)}
+        comp.gains[n] = {"tuning": words[n], "gains": ran_gains(scenarios[0].config)}
         gains_text = json.dumps(comp.gains[n]["gains"], separators=(",", ":"))
-        for k, (sc, res) in enumerate(zip(built[n], results, strict=True)):
+        for k, (sc, res) in enumerate(zip(scenarios, results, strict=True)):
             row: dict[str, Any] = {"controller": n, "seed": k, "group": group_of(n)}
             row.update({key: int(sc.config[key]) for key in plan.keys})
             row.update(status=res.status.value, t_end_s=float(res.t[-1]),
@@ -752,14 +786,7 @@ def compare(
         done += len(results)
         if progress is not None:
             progress(done, total)
-    comp.wall_s = time.perf_counter() - start
-    cols = ["controller", "seed", "group", *plan.keys, "status", "t_end_s", "engine",
-            "tuning", "gains", *metric_names()]
-    df = pd.DataFrame(rows, columns=cols)
-    comp.rows = df
-    if out is not None:
-        write_outputs(comp, Path(out), figures=figures)
-    return comp
+    return rows
 
 
 def run_compare(
