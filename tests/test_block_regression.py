@@ -8,6 +8,13 @@ observer kernels from the blocks' compiled forms (the integer type switch of
 copy of ``realistic-monohull`` or ``realistic-cybership2`` (``tests/data/blocks19-*.toml``,
 so later edits of the built-in scenarios do not move it), 60 s, every tenth tick kept.
 
+The EKF's prediction took ten substeps per period when the data was made; since
+issue 22 it takes :func:`shiptrack.control.observers.ekf_substeps` (one on these
+scenarios, ``tests/test_ekf_discretisation.py``).  The EKF cases therefore rerun with
+``n_sub = N_SUB`` (10), the discretisation they were stored with: the same code on
+both loops (the compiled EKF's structured products included) must still give the
+stored runs.
+
 Tolerances (tests/TOLERANCES.md): the readable loop must reproduce its stored
 positions within 1e-9 m, the bound of ``tests/test_sampled_regression.py`` (these runs
 are not chaotic; positions are well-conditioned in the rounding); the compiled loop
@@ -18,6 +25,7 @@ one machine, so on the machine that made the data the gap is 0).
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import json
 from pathlib import Path
@@ -26,6 +34,7 @@ import numpy as np
 import pytest
 
 from shiptrack import load_scenario, simulate
+from shiptrack.control.observers import N_SUB, ExtendedKalmanFilter
 
 DATA = Path(__file__).parent / "data" / "block_regression.npz"
 STORED = np.load(DATA, allow_pickle=False)
@@ -49,11 +58,23 @@ def test_the_data_was_made_before_the_move():
     assert {"passive", "ekf", "high-gain", None} <= observers
 
 
+def _as_stored(sc):
+    """``sc`` with its EKF on the ten substeps the data was stored with (issue 22)."""
+    observer = sc.sampled.observer
+    if not isinstance(observer, ExtendedKalmanFilter):
+        return sc
+    assert observer.n_sub == 1  # the default on these scenarios since issue 22
+    sampled = dataclasses.replace(sc.sampled,
+                                  observer=dataclasses.replace(observer, n_sub=N_SUB))
+    return dataclasses.replace(sc, sampled=sampled)
+
+
 def _check(case: str, tol: float) -> float:
     """Rerun ``case`` and check it against the stored run; its largest position gap (m)."""
     info = META["cases"][case]
-    res = simulate(load_scenario(MAKE.scenario_file(info["scenario"]),
-                                 MAKE.overrides(info["controller"], info["engine"])))
+    res = simulate(_as_stored(load_scenario(MAKE.scenario_file(info["scenario"]),
+                                            MAKE.overrides(info["controller"],
+                                                           info["engine"]))))
     assert res.stats["engine"] == ("compiled" if info["engine"] == "fast" else "readable")
     assert res.status.value == info["status"]
     assert res.t.size == info["n_ticks"]

@@ -54,13 +54,16 @@ __all__ = [
     "EKF_BIAS_RATIO",
     "EKF_BIAS_TIME",
     "model_jacobian",
+    "ekf_substeps",
     "N_SUB",
+    "EKF_STEP_RATE",
     "OBSERVERS",
 ]
 
 Array = NDArray[np.float64]
 
-#: Fixed RK4 substeps per controller period (passive observer and EKF prediction).
+#: Fixed RK4 substeps per controller period of the passive observer (and of the EKF
+#: before issue 22; the EKF now takes :func:`ekf_substeps`).
 N_SUB = 10
 
 
@@ -592,6 +595,28 @@ def model_jacobian(vessel: Vessel, x: ArrayLike, T_b: ArrayLike | None = None) -
     return A
 
 
+#: Largest ``dt * rho(M^-1 D)`` of one EKF prediction substep (:func:`ekf_substeps`).
+EKF_STEP_RATE = 0.25
+
+
+def ekf_substeps(vessel: Vessel, period: float) -> int:
+    """RK4 substeps of the EKF's prediction per period: the least ``n >= 1`` with
+    ``(period / n) rho(M^-1 D) <= EKF_STEP_RATE``.
+
+    ``rho(M^-1 D)`` (1/s, the spectral radius) is the fastest rate of the
+    linearised velocity dynamics at rest.  At ``z = dt rho <= 0.25`` one RK4 step
+    of the state and the fourth-order series ``sum (dt A)^k / k!`` of its
+    transition matrix have a local relative truncation error of about
+    ``z^5 / 120 <= 8e-6`` (the first neglected term of ``exp(dt A)``), far below
+    the correction a measurement makes.  Every built-in scenario (period 0.1 s,
+    ``rho`` 0.09-1.04 1/s) gets one substep.
+    """
+    h = _period(period)
+    A = np.asarray(vessel.M_inv, dtype=float) @ np.asarray(vessel.D, dtype=float)
+    rho = float(np.max(np.abs(np.linalg.eigvals(A))))
+    return max(1, math.ceil(h * rho / EKF_STEP_RATE - 1e-12))
+
+
 def ekf_process_std(position_std: float, heading_std: float, period: float,
                     bandwidth: ArrayLike) -> Array:
     """Velocity random-walk intensities (m/s/sqrt(s), ..., rad/s/sqrt(s)) for a bandwidth.
@@ -651,13 +676,29 @@ class ExtendedKalmanFilter:
     default a random walk (``T_b = inf``, :data:`EKF_BIAS_TIME`), with a finite
     ``bias_time`` Fossen's first-order Markov model.
 
-    Prediction over each period: ``x`` by :data:`N_SUB` RK4 substeps with the
-    command held; ``P <- F P F^T + Q``, ``F`` the product over the substeps of
-    ``I + hA + (hA)^2/2 + (hA)^3/6 + (hA)^4/24`` (RK4 applied to the
-    linearisation, ``A`` from :func:`model_jacobian` at each substep's start),
-    ``Q = h diag(0, 0, 0, process_std^2, bias_std^2)``.  Correction with the
-    rows that arrived (Joseph form), the heading innovation wrapped.  First call:
-    ``x = [y, 0, 0]``, ``P = diag(sigma_y^2, initial_velocity_std^2, initial_bias_std^2)``.
+    Discretisation: Fossen (2021, ch. 13, the discrete-time EKF) predicts with
+    Euler, ``x_k+1^- = x_k + h f(x_k, u_k)``, ``Phi_k = I + h A_k``, ``Q_d = h Q``;
+    here with fourth-order steps.  Over each period ``h``, with ``n = n_sub``
+    substeps of ``dt = h / n`` and the command held: ``x`` by ``n`` RK4 steps;
+    ``P <- F P F^T + Q``, ``F`` the product over the substeps of
+    ``I + dtA + (dtA)^2/2 + (dtA)^3/6 + (dtA)^4/24`` (RK4 applied to the
+    linearisation, so ``F`` is the Jacobian of the RK4 step of a linear model;
+    ``A`` from :func:`model_jacobian` at each substep's start);
+    ``Q = h diag(0, 0, 0, process_std^2, bias_std^2)`` (Fossen's ``Q_d = h Q``).
+    ``n_sub`` defaults to :func:`ekf_substeps`: one substep on every built-in
+    scenario.  Until issue 22 it was :data:`N_SUB` = 10, whose ten 9 x 9 series
+    per tick made the compiled real-time step cost 19 us (``docs/fmi.md``).
+    With ``A`` frozen over the period, one substep's ``F`` is ``exp(hA)`` to the
+    series' truncation ``(h ||A||)^5 / 120`` and ``F P F^T + hQ`` is Van Loan's
+    exact discrete covariance to first order in ``h`` in its noise term
+    (``tests/test_ekf_discretisation.py``, CyberShip II at 0.1 s,
+    ``h ||A|| <= 0.13``: within 1.0e-5 of ``max |P|``, the transition's part
+    1.9e-9).  On ``realistic-cybership2`` (EKF + PD, 60 s) the estimate moves by at
+    most 0.11 mm from ten substeps' and its RMS error is at or below theirs in every
+    state.
+    Correction with the rows that arrived (Joseph form), the heading innovation
+    wrapped.  First call: ``x = [y, 0, 0]``,
+    ``P = diag(sigma_y^2, initial_velocity_std^2, initial_bias_std^2)``.
 
     Parameters
     ----------
@@ -679,6 +720,8 @@ class ExtendedKalmanFilter:
         ``T_b``, s (> 0; ``inf``: random walk).
     initial_bias_std : array_like (3,), optional
         N, N, N m; default ``M_ii`` times 0.1 m/s^2, 0.1 m/s^2, 0.01 rad/s^2.
+    n_sub : int, optional
+        Prediction substeps per period (>= 1); default :func:`ekf_substeps`.
     """
 
     vessel: Vessel
@@ -690,6 +733,7 @@ class ExtendedKalmanFilter:
     bias_std: Array | None = None
     bias_time: Array = EKF_BIAS_TIME
     initial_bias_std: Array | None = None
+    n_sub: int | None = None
 
     name = "ekf"
 
@@ -721,6 +765,11 @@ class ExtendedKalmanFilter:
         ibs = (np.diag(self.vessel.M) * np.array([0.1, 0.1, 0.01])
                if self.initial_bias_std is None else self.initial_bias_std)
         object.__setattr__(self, "initial_bias_std", _axes(ibs, "initial_bias_std"))
+        n_sub = ekf_substeps(self.vessel, self.period) if self.n_sub is None else self.n_sub
+        if isinstance(n_sub, bool) or not float(n_sub).is_integer() or n_sub < 1:
+            raise ValueError("n_sub must be an integer >= 1 (prediction substeps per "
+                             f"period), got {self.n_sub!r}")
+        object.__setattr__(self, "n_sub", int(n_sub))
 
     def f(self, x: Array, tau: Array) -> Array:
         """``x' = [R(psi) nu, M^-1 (tau - C(nu) nu - D nu + R(psi)^T b), -T_b^-1 b]``."""
@@ -736,10 +785,10 @@ class ExtendedKalmanFilter:
 
     def predict(self, x: Array, P: Array, tau: Array) -> tuple[Array, Array]:
         """``(x, P)`` one period on, command ``tau`` held."""
-        dt = self.period / N_SUB
+        dt = self.period / self.n_sub
         F = np.eye(9)
         eye = np.eye(9)
-        for _ in range(N_SUB):
+        for _ in range(self.n_sub):
             hA = dt * self.jacobian(x)
             hA2 = hA @ hA
             F = (eye + hA + hA2 / 2 + hA2 @ hA / 6 + hA2 @ hA2 / 24) @ F
@@ -793,7 +842,7 @@ class ExtendedKalmanFilter:
                 "bias_std": self.bias_std.tolist(),
                 "bias_time": [None if math.isinf(t) else float(t) for t in self.bias_time],
                 "states": ["x", "y", "psi", "u", "v", "r", "b_x", "b_y", "b_psi"],
-                "n_sub": N_SUB}
+                "n_sub": self.n_sub}
 
 
 # -- dirty derivative ---------------------------------------------------------------------------

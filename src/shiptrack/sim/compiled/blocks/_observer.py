@@ -20,11 +20,13 @@ import math
 from typing import Any
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 from shiptrack.sim.compiled.equations import wrap_angle
 
-__all__ = ["innovation", "begin", "finish", "pack_model", "diag3"]
+__all__ = ["innovation", "begin", "finish", "pack_model", "diag3", "scratch"]
 
 OB_M = 0
 OB_MINV = 9
@@ -38,6 +40,29 @@ OS_ETA = 2
 OS_NU = 5
 OS_NPRED = 8
 OS_X = 9
+
+
+@intrinsic
+def scratch(typingctx, n, dtype):
+    """``scratch(n, dtype)`` in a numba function: a pointer to ``n`` uninitialised items
+    of ``dtype`` (``np.float64``, ``np.int64``, ``np.bool_``) on the calling function's
+    stack, valid until it returns; ``numba.carray(scratch(9, np.float64), (3, 3))``
+    views it as an array.
+
+    An LLVM ``alloca`` in the caller's entry block (``cgutils.alloca_once``), so a
+    call inside a loop reuses the same memory: unlike ``np.empty`` it allocates
+    nothing on the heap (no NRT ``MemInfo``), which a real-time step must not do
+    (issue 22).  ``n`` must be a literal integer; never return the view.
+    """
+    if not isinstance(n, types.IntegerLiteral) or not isinstance(dtype, types.NumberClass):
+        return None
+    size = n.literal_value
+    item = dtype.instance_type
+
+    def codegen(context, builder, signature, args):
+        return cgutils.alloca_once(builder, context.get_data_type(item), size=size)
+
+    return types.CPointer(item)(n, dtype), codegen
 
 
 @njit(cache=True)

@@ -6,6 +6,18 @@ The readable form is :class:`shiptrack.control.observers.ExtendedKalmanFilter`.
 fourth-order Taylor matrices), :func:`ekf_correct` the Joseph update, :func:`update`
 the compiled form (signature in :mod:`shiptrack.sim.compiled.blocks._observer`).
 Own state from ``OS_X``: ``x`` (9) and ``P`` (81, row-major).
+
+The same equations as the readable form, in another order of the same sums
+(results equal to rounding), arranged for a real-time step (issue 22):
+
+* no heap allocation per call: scratch arrays live on the stack
+  (:func:`~shiptrack.sim.compiled.blocks._observer.scratch`), and the 1 to 3
+  measured rows' ``S`` is solved by Cholesky in place of ``np.linalg.solve``;
+* the products use the Jacobian's zeros (:func:`jacobian_times`: of its 81 entries
+  31 can be nonzero) and ``F``'s: its columns ``x, y`` stay ``e_x, e_y`` and its
+  bias rows stay diagonal, since ``A``'s columns ``x, y`` are zero and its bias
+  rows diagonal; the series ``T F`` is evaluated by Horner's rule,
+  ``F + dtA (F + dtA/2 (F + dtA/3 (F + dtA/4 F)))``.
 """
 
 from __future__ import annotations
@@ -14,7 +26,7 @@ import math
 from typing import Any
 
 import numpy as np
-from numba import njit
+from numba import carray, njit
 
 from shiptrack.sim.compiled.blocks._observer import (
     OB_D,
@@ -27,6 +39,7 @@ from shiptrack.sim.compiled.blocks._observer import (
     finish,
     innovation,
     pack_model,
+    scratch,
 )
 from shiptrack.sim.compiled.equations import (
     body_to_earth,
@@ -35,8 +48,8 @@ from shiptrack.sim.compiled.equations import (
     plant_acceleration_body,
 )
 
-__all__ = ["model_rhs", "model_jacobian", "ekf_predict", "ekf_correct", "update", "pack",
-           "form"]
+__all__ = ["model_rhs", "model_jacobian", "jacobian_times", "ekf_predict", "ekf_correct",
+           "update", "pack", "form"]
 
 #: Parameters from ``OB_OWN``: RK4 substeps, measurement stds (x, y, psi), process stds
 #: (u, v, r), initial velocity stds, bias process stds, inverse bias time constants
@@ -106,7 +119,7 @@ def model_jacobian(x: np.ndarray, par: np.ndarray, A: np.ndarray) -> None:
     A[1, 3] = s
     A[1, 4] = c
     A[2, 5] = 1.0
-    dC = np.empty((3, 3))
+    dC = carray(scratch(9, np.float64), (3, 3))
     for j in range(3):
         dC[0, j] = -r * m[3 + j]
         dC[1, j] = r * m[j]
@@ -139,15 +152,35 @@ def model_jacobian(x: np.ndarray, par: np.ndarray, A: np.ndarray) -> None:
 
 
 @njit(cache=True)
-def _matmul(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
-    """``out = A @ B`` for square matrices (a sum over k in order)."""
-    n = A.shape[0]
-    for i in range(n):
-        for j in range(n):
-            acc = 0.0
-            for k in range(n):
-                acc += A[i, k] * B[k, j]
-            out[i, j] = acc
+def jacobian_times(A: np.ndarray, X: np.ndarray, c: float, F: np.ndarray,
+                   out: np.ndarray) -> None:
+    """``out = F + c A X`` (9 x 9) for a Jacobian ``A`` of :func:`model_jacobian`.
+
+    Only ``A``'s possible nonzeros enter (31 of 81): rows ``x, y``: columns ``psi,
+    u, v``; row ``psi``: ``r``; rows ``nu``: ``psi`` to ``b``; rows ``b``: their
+    diagonal.  Row by row (``out_i = F_i + c sum_k A_ik X_k``, each entry summed over
+    ``k`` in order), so the loops over a row's columns vectorise.
+    """
+    for i in range(2):
+        a2, a3, a4 = A[i, 2], A[i, 3], A[i, 4]
+        for j in range(9):
+            out[i, j] = F[i, j] + c * (a2 * X[2, j] + a3 * X[3, j] + a4 * X[4, j])
+    a5 = A[2, 5]
+    for j in range(9):
+        out[2, j] = F[2, j] + c * (a5 * X[5, j])
+    for i in range(3, 6):
+        for j in range(9):
+            out[i, j] = A[i, 2] * X[2, j]
+        for k in range(3, 9):
+            aik = A[i, k]
+            for j in range(9):
+                out[i, j] += aik * X[k, j]
+        for j in range(9):
+            out[i, j] = F[i, j] + c * out[i, j]
+    for i in range(6, 9):
+        aii = A[i, i]
+        for j in range(9):
+            out[i, j] = F[i, j] + c * (aii * X[i, j])
 
 
 @njit(cache=True)
@@ -155,39 +188,39 @@ def ekf_predict(x: np.ndarray, P: np.ndarray, tau: np.ndarray, h: float, nsub: i
                 par: np.ndarray) -> None:
     """``(x, P)`` one period on, in place [``ExtendedKalmanFilter.predict``].
 
-    Per substep ``dt = h / nsub``: ``F <- (I + hA + (hA)^2/2 + (hA)^3/6 +
-    (hA)^4/24) F`` with ``A`` at the substep's start, then one RK4 step of ``x``;
-    finally ``P <- F P F^T + Q``, ``Q = h diag(0, 0, 0, process_std^2, bias_std^2)``.
+    Per substep ``dt = h / nsub``: ``F <- (I + dtA + (dtA)^2/2 + (dtA)^3/6 +
+    (dtA)^4/24) F`` with ``A`` at the substep's start (Horner's rule on
+    :func:`jacobian_times`), then one RK4 step of ``x``; finally
+    ``P <- F P F^T + Q``, ``Q = h diag(0, 0, 0, process_std^2, bias_std^2)``, with
+    ``F``'s identity columns ``x, y`` and diagonal bias rows (``A``'s columns
+    ``x, y`` are zero and its bias rows diagonal, so every product keeps them).
+    Allocates nothing.
     """
     n = N_EKF
     o = 0  # the observer's own parameter array
     dt = h / nsub
-    F = np.eye(n)
-    A = np.empty((n, n))
-    A2 = np.empty((n, n))
-    A3 = np.empty((n, n))
-    A4 = np.empty((n, n))
-    T = np.empty((n, n))
-    Fn = np.empty((n, n))
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    k3 = np.empty(n)
-    k4 = np.empty(n)
-    tmp = np.empty(n)
+    F = carray(scratch(81, np.float64), (n, n))
+    A = carray(scratch(81, np.float64), (n, n))
+    Y = carray(scratch(81, np.float64), (n, n))
+    Z = carray(scratch(81, np.float64), (n, n))
+    k1 = carray(scratch(9, np.float64), (n,))
+    k2 = carray(scratch(9, np.float64), (n,))
+    k3 = carray(scratch(9, np.float64), (n,))
+    k4 = carray(scratch(9, np.float64), (n,))
+    tmp = carray(scratch(9, np.float64), (n,))
+    for i in range(n):
+        for j in range(n):
+            F[i, j] = 1.0 if i == j else 0.0
     for _ in range(nsub):
         model_jacobian(x, par, A)
+        # T F = F + dtA (F + dtA/2 (F + dtA/3 (F + dtA/4 F)))
+        jacobian_times(A, F, dt / 4.0, F, Y)
+        jacobian_times(A, Y, dt / 3.0, F, Z)
+        jacobian_times(A, Z, dt / 2.0, F, Y)
+        jacobian_times(A, Y, dt, F, Z)
         for i in range(n):
             for j in range(n):
-                A[i, j] = dt * A[i, j]
-        _matmul(A, A, A2)
-        _matmul(A2, A, A3)
-        _matmul(A2, A2, A4)
-        for i in range(n):
-            for j in range(n):
-                T[i, j] = ((1.0 if i == j else 0.0) + A[i, j] + A2[i, j] / 2
-                           + A3[i, j] / 6 + A4[i, j] / 24)
-        _matmul(T, F, Fn)
-        F[:, :] = Fn
+                F[i, j] = Z[i, j]
         model_rhs(x, k1, tau, par)
         for i in range(n):
             tmp[i] = x[i] + 0.5 * dt * k1[i]
@@ -200,13 +233,42 @@ def ekf_predict(x: np.ndarray, P: np.ndarray, tau: np.ndarray, h: float, nsub: i
         model_rhs(tmp, k4, tau, par)
         for i in range(n):
             x[i] = x[i] + dt / 6.0 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i])
-    _matmul(F, P, T)
+    # W = F P, row by row (F's columns x, y are e_x, e_y, its bias rows diagonal)
+    for i in range(6):
+        for j in range(n):
+            Y[i, j] = F[i, 2] * P[2, j]
+        for k in range(3, n):
+            fik = F[i, k]
+            for j in range(n):
+                Y[i, j] += fik * P[k, j]
+        if i < 2:
+            for j in range(n):
+                Y[i, j] += P[i, j]
+    for i in range(6, n):
+        fii = F[i, i]
+        for j in range(n):
+            Y[i, j] = fii * P[i, j]
+    # P = W F^T = F W^T (symmetric), row by row on Z = W^T
     for i in range(n):
         for j in range(n):
-            acc = 0.0
-            for k in range(n):
-                acc += T[i, k] * F[j, k]
-            P[i, j] = acc
+            Z[i, j] = Y[j, i]
+    for i in range(6):
+        for j in range(n):
+            P[i, j] = F[i, 2] * Z[2, j]
+        for k in range(3, n):
+            fik = F[i, k]
+            for j in range(n):
+                P[i, j] += fik * Z[k, j]
+        if i < 2:
+            for j in range(n):
+                P[i, j] += Z[i, j]
+    for i in range(6, n):
+        fii = F[i, i]
+        for j in range(n):
+            P[i, j] = fii * Z[i, j]
+    for i in range(n):  # exactly symmetric (the upper triangle)
+        for j in range(i + 1, n):
+            P[j, i] = P[i, j]
     for i in range(3):
         sd = par[o + PE_PROC + i]
         P[3 + i, 3 + i] += h * (sd * sd)
@@ -219,56 +281,80 @@ def ekf_correct(x: np.ndarray, P: np.ndarray, ym: np.ndarray, have: np.ndarray,
                 par: np.ndarray) -> None:
     """Kalman update with the measured rows of ``[x, y, psi]``, Joseph form, in place
     [``ExtendedKalmanFilter.correct``]: ``S = H P H^T + R_m``, ``K = P H^T S^-1``,
-    ``P = (I - KH) P (I - KH)^T + K R_m K^T``, symmetrised; heading innovation wrapped."""
+    ``P = (I - KH) P (I - KH)^T + K R_m K^T``, symmetrised; heading innovation wrapped.
+
+    Written for all three channels (loops of fixed length): a missing channel's row
+    and column of ``S`` are those of the identity and its row of ``H P`` is zero, so
+    its gain column is exactly zero and every product it enters adds exact zeros;
+    the measured rows' ``S`` (positive definite: ``R_m > 0``) by its Cholesky
+    factor.  Allocates nothing.
+    """
     n = N_EKF
     o = 0  # the observer's own parameter array
-    rows = np.empty(3, dtype=np.int64)
-    m = 0
-    for i in range(3):
-        if have[i]:
-            rows[m] = i
-            m += 1
-    if m == 0:
+    if not (have[0] or have[1] or have[2]):
         return
-    yt = np.empty(3)
+    yt = carray(scratch(3, np.float64), (3,))
     innovation(ym, have, x[0], x[1], x[2], yt)
-    var = np.empty(m)
-    S = np.empty((m, m))
-    HP = np.empty((m, n))
-    for a in range(m):
-        sd = par[o + PE_SIG + rows[a]]
+    var = carray(scratch(3, np.float64), (3,))
+    S = carray(scratch(9, np.float64), (3, 3))
+    HP = carray(scratch(27, np.float64), (3, n))
+    Kt = carray(scratch(27, np.float64), (3, n))  # K^T = S^-1 H P
+    KR = carray(scratch(27, np.float64), (3, n))  # (K R_m)^T
+    w = carray(scratch(3, np.float64), (3,))
+    inv = carray(scratch(3, np.float64), (3,))
+    for a in range(3):
+        sd = par[o + PE_SIG + a]
         var[a] = sd * sd
-        for b in range(m):
-            S[a, b] = P[rows[a], rows[b]]
-        S[a, a] += var[a]
+        for b in range(3):
+            S[a, b] = P[a, b] if have[a] and have[b] else (1.0 if a == b else 0.0)
+        if have[a]:
+            S[a, a] += var[a]
         for j in range(n):
-            HP[a, j] = P[rows[a], j]
-    Kt = np.linalg.solve(S, HP)  # (m, n): K^T
+            HP[a, j] = P[a, j] if have[a] else 0.0
+    for a in range(3):  # S = L L^T, L in S's lower triangle; inv[a] = 1 / L_aa
+        for b in range(a + 1):
+            acc = S[a, b]
+            for c in range(b):
+                acc -= S[a, c] * S[b, c]
+            if a == b:
+                S[a, a] = math.sqrt(acc)
+                inv[a] = 1.0 / S[a, a]
+            else:
+                S[a, b] = acc * inv[b]
+    for j in range(n):  # L L^T Kt[:, j] = HP[:, j]
+        for a in range(3):
+            acc = HP[a, j]
+            for c in range(a):
+                acc -= S[a, c] * Kt[c, j]
+            Kt[a, j] = acc * inv[a]
+        for a in range(2, -1, -1):
+            acc = Kt[a, j]
+            for c in range(a + 1, 3):
+                acc -= S[c, a] * Kt[c, j]
+            Kt[a, j] = acc * inv[a]
     # x + K innov
     for i in range(n):
-        acc = 0.0
-        for a in range(m):
-            acc += Kt[a, i] * yt[rows[a]]
-        x[i] = x[i] + acc
-    IKH = np.eye(n)
-    for i in range(n):
-        for a in range(m):
-            IKH[i, rows[a]] -= Kt[a, i]
-    T = np.empty((n, n))
-    _matmul(IKH, P, T)
-    Pn = np.empty((n, n))
+        x[i] = x[i] + (Kt[0, i] * yt[0] + Kt[1, i] * yt[1] + Kt[2, i] * yt[2])
+    # P <- (I - KH) P = P - K (HP), in place (HP keeps the rows it needs)
     for i in range(n):
         for j in range(n):
-            acc = 0.0
-            for k in range(n):
-                acc += T[i, k] * IKH[j, k]
-            acc2 = 0.0
-            for a in range(m):
-                acc2 += Kt[a, i] * var[a] * Kt[a, j]
-            Pn[i, j] = acc + acc2
+            P[i, j] = P[i, j] - (Kt[0, i] * HP[0, j] + Kt[1, i] * HP[1, j]
+                                 + Kt[2, i] * HP[2, j])
+    # P <- P (I - KH)^T + K R_m K^T = P - (P H^T - K R_m) K^T, row by row
+    # (w: the row's measured columns less K R_m's row)
+    for a in range(3):
+        for i in range(n):
+            KR[a, i] = Kt[a, i] * var[a]
     for i in range(n):
+        for a in range(3):
+            w[a] = P[i, a] - KR[a, i]
         for j in range(n):
-            P[i, j] = 0.5 * (Pn[i, j] + Pn[j, i])
+            P[i, j] = P[i, j] - (w[0] * Kt[0, j] + w[1] * Kt[1, j] + w[2] * Kt[2, j])
+    for i in range(n):
+        for j in range(i + 1, n):
+            v = 0.5 * (P[i, j] + P[j, i])
+            P[i, j] = v
+            P[j, i] = v
 
 
 @njit(cache=True)
@@ -278,8 +364,8 @@ def update(state: np.ndarray, y: np.ndarray, command: np.ndarray, t: float,
     controller expects over the period that just ended), correct with the present rows;
     the first takes the measured pose, its variance (1e6 where missing) and zero
     velocity and bias."""
-    ym = np.empty(3)
-    have = np.empty(3, dtype=np.bool_)
+    ym = carray(scratch(3, np.float64), (3,))
+    have = carray(scratch(3, np.bool_), (3,))
     started = begin(state, y, out_state, ym, have)
     X = out_state[OS_X:]
     o = 0
@@ -311,11 +397,9 @@ def update(state: np.ndarray, y: np.ndarray, command: np.ndarray, t: float,
 
 def pack(observer: Any) -> np.ndarray:
     """``params`` of :func:`update` for an ``ExtendedKalmanFilter``."""
-    from shiptrack.control import observers as obs
-
     p = np.zeros(N_EPAR)
     pack_model(p, observer)
-    p[PE_NSUB] = obs.N_SUB
+    p[PE_NSUB] = observer.n_sub
     p[PE_SIG:PE_SIG + 3] = (observer.position_std, observer.position_std, observer.heading_std)
     p[PE_PROC:PE_PROC + 3] = diag3(observer.process_std, "process_std")
     p[PE_IVS:PE_IVS + 3] = diag3(observer.initial_velocity_std, "initial_velocity_std")
