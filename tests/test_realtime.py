@@ -14,6 +14,7 @@ import pytest
 
 import shiptrack
 from shiptrack.blocks import Measurement
+from shiptrack.sim import realtime
 from shiptrack.sim.realtime import CompiledStep, ReadableStep, as_measurement, realtime_step
 
 
@@ -73,6 +74,19 @@ def test_compiled_ekf_pd_step_matches_the_readable_run(ekf_pd_run):
     cmd = _replay(realtime_step(sc, engine="compiled"), run)
     scale = np.max(np.abs(run.tau_command))
     assert np.max(np.abs(cmd - run.tau_command)) <= 1e-9 * scale
+
+
+def test_compiled_step_passes_every_argument_of_the_tick(ekf_pd_run):
+    """The call follows the tick's C signature (``TICK_SIGNATURE``: 19 arguments since the
+    allocator's five; the step once passed the first 14 only)."""
+    from shiptrack.sim.compiled.sampled_kernels import TICK_SIGNATURE
+
+    stepper = realtime_step(ekf_pd_run[0], engine="compiled")
+    assert len(stepper._args) + 1 == len(TICK_SIGNATURE.args) == 19
+    if stepper.caller == "cffi":
+        kinds = stepper._keep.typeof(stepper._tick).args
+        assert [a.cname for a in kinds] == ["double"] + [
+            "double *" if a == "double*" else "int64_t" for a in realtime._c_types()]
 
 
 def test_compiled_step_allocates_no_array(atan_run):

@@ -74,37 +74,49 @@ def _check_blocks(controller: Any, observer: Any) -> None:
                          "measurements, not the true state)")
 
 
-_TICK_C = ("int64_t(*)(double, double*, double*, int64_t, double*, int64_t, double*, "
-           "double*, int64_t, double*, double*, int64_t, double*, int64_t)")
+def _c_types() -> tuple[str, ...]:
+    """The C types of the tick's arguments after ``t``, from ``TICK_SIGNATURE``
+    (``sampled_kernels``), so that the call here follows the tick's signature."""
+    from numba import types
+
+    from shiptrack.sim.compiled.sampled_kernels import TICK_SIGNATURE
+
+    names = {types.float64: "double", types.int64: "int64_t",
+             types.CPointer(types.float64): "double*"}
+    out = tuple(names[a] for a in TICK_SIGNATURE.args)
+    if out[0] != "double" or TICK_SIGNATURE.return_type != types.int64:
+        raise RuntimeError(f"the tick's signature changed: {TICK_SIGNATURE}")
+    return out[1:]
 
 
-def _caller(address: int, pointers: tuple[int, ...], sizes: tuple[int, ...]):
+def _caller(address: int, arguments: tuple[int, ...]):
     """The compiled tick at ``address`` as a Python callable, and its fixed arguments.
 
-    ``cffi`` where it is installed (about 1.3 us a call here), else ``ctypes`` with
-    plain addresses (about 2.1 us: ctypes converts ints faster than typed pointers).
-    Returns ``(function, arguments after t, "cffi" or "ctypes", what keeps them valid)``.
+    ``arguments``: the tick's arguments after ``t`` (addresses for its ``double*``,
+    values for its ``int64_t``; :func:`_c_types`).  ``cffi`` where it is installed
+    (about 1.3 us a call here), else ``ctypes`` with plain addresses (about 2.1 us:
+    ctypes converts ints faster than typed pointers).  Returns ``(function,
+    arguments after t, "cffi" or "ctypes", what keeps them valid)``.
     """
-    p, cpar, opar, cs, csn, ob, obn, io = pointers
-    ncp, nop, ncs, nos, cstatus = sizes
+    kinds = _c_types()
+    if len(arguments) != len(kinds):
+        raise RuntimeError(f"the tick takes {len(kinds)} arguments after t, got "
+                           f"{len(arguments)}")
     try:
         import cffi
     except ImportError:
         cffi = None
     if cffi is not None:
         ffi = cffi.FFI()
-        function = ffi.cast(_TICK_C, address)
-        ptr = [ffi.cast("double*", a) for a in pointers]
-        args = (ptr[0], ptr[1], ncp, ptr[2], nop, ptr[3], ptr[4], ncs, ptr[5], ptr[6], nos,
-                ptr[7], cstatus)
+        function = ffi.cast(f"int64_t(*)(double, {', '.join(kinds)})", address)
+        args = tuple(ffi.cast("double*", a) if kind == "double*" else a
+                     for a, kind in zip(arguments, kinds))
         return function, args, "cffi", ffi
     import ctypes
 
-    vp, i64 = ctypes.c_void_p, ctypes.c_int64
-    proto = ctypes.CFUNCTYPE(i64, ctypes.c_double, vp, vp, i64, vp, i64, vp, vp, i64, vp, vp,
-                             i64, vp, i64)
-    return proto(address), (p, cpar, ncp, opar, nop, cs, csn, ncs, ob, obn, nos, io,
-                            cstatus), "ctypes", None
+    ctype = {"double*": ctypes.c_void_p, "int64_t": ctypes.c_int64}
+    proto = ctypes.CFUNCTYPE(ctypes.c_int64, ctypes.c_double, *(ctype[k] for k in kinds))
+    return proto(address), tuple(arguments), "ctypes", None
 
 
 class ReadableStep:
@@ -215,20 +227,26 @@ class CompiledStep:
         self._ob = pack["oini"].copy()
         self._ob_next = np.empty_like(self._ob)
         self._io = np.zeros(k.N_IO)
+        # the step returns the force demand and runs no allocator: the tick's allocator
+        # parameters and states are empty (arrays of one entry to point at)
+        self._ap = np.zeros(1)
+        self._as = np.zeros(1)
+        self._as_next = np.zeros(1)
         self._k = k
         address = driver(*pack["pair"]).tick.address
-        arrays = (self._p, pack["cpar"], pack["opar"], self._cs, self._cs_next, self._ob,
-                  self._ob_next, self._io)
-        p, cpar, opar, cs_, csn, ob, obn, io = (a.ctypes.data for a in arrays)
-        sizes = (pack["cpar"].size, pack["opar"].size, self._cs.size, self._ob.size,
-                 int(pack["blk"][k.B_CSTATUS]))
-        self._tick, self._args, self.caller, self._keep = _caller(
-            address, (p, cpar, opar, cs_, csn, ob, obn, io), sizes)
+        cpar, opar = pack["cpar"], pack["opar"]
+        arguments = (self._p.ctypes.data, cpar.ctypes.data, cpar.size, opar.ctypes.data,
+                     opar.size, self._cs.ctypes.data, self._cs_next.ctypes.data,
+                     self._cs.size, self._ob.ctypes.data, self._ob_next.ctypes.data,
+                     self._ob.size, self._io.ctypes.data, int(pack["blk"][k.B_CSTATUS]),
+                     self._ap.ctypes.data, 0, self._as.ctypes.data, self._as_next.ctypes.data,
+                     0)
+        self._tick, self._args, self.caller, self._keep = _caller(address, arguments)
         # the measurement goes in through cffi's pointer where there is one (an item
         # assignment on it is cheaper than numpy's); the same memory as self._io
         if k.IO_MEAS != 0:
             raise RuntimeError("the tick's measurement must open its io array (IO_MEAS = 0)")
-        self._in = self._args[-2] if self.caller == "cffi" else self._io
+        self._in = self._args[11] if self.caller == "cffi" else self._io
         self._command = self._io[k.IO_CMD:k.IO_CMD + 3]
         self._estimate = self._io[k.IO_EST:k.IO_EST + 6]
         self.reset()
