@@ -76,17 +76,21 @@ def test_compiled_ekf_pd_step_matches_the_readable_run(ekf_pd_run):
     assert np.max(np.abs(cmd - run.tau_command)) <= 1e-9 * scale
 
 
-def test_compiled_step_passes_every_argument_of_the_tick(ekf_pd_run):
-    """The call follows the tick's C signature (``TICK_SIGNATURE``: 19 arguments since the
-    allocator's five; the step once passed the first 14 only)."""
+def test_compiled_step_packs_every_argument_of_the_tick(ekf_pd_run):
+    """The step calls ``tick_packed`` with the tick's arguments in ``TICK_SIGNATURE``'s
+    order (19 since the allocator's five; the step once passed the first 14 only)."""
+    from shiptrack.sim.compiled.generated import driver
     from shiptrack.sim.compiled.sampled_kernels import TICK_SIGNATURE
 
+    kinds = realtime._c_types()
+    assert len(kinds) + 1 == len(TICK_SIGNATURE.args) == 19
     stepper = realtime_step(ekf_pd_run[0], engine="compiled")
-    assert len(stepper._args) + 1 == len(TICK_SIGNATURE.args) == 19
-    if stepper.caller == "cffi":
-        kinds = stepper._keep.typeof(stepper._tick).args
-        assert [a.cname for a in kinds] == ["double"] + [
-            "double *" if a == "double*" else "int64_t" for a in realtime._c_types()]
+    sd = driver(*stepper._pack["pair"])
+    assert len(stepper._args) == 2
+    assert stepper._pointers.size == kinds.count("double*") == sd.N_PACKED_POINTERS
+    assert stepper._integers.size == len(kinds) - sd.N_PACKED_POINTERS == sd.N_PACKED_INTEGERS
+    assert stepper._pointers[7] == stepper._io.ctypes.data  # io, the eighth pointer
+    assert stepper._integers[3] == stepper._ob.size  # nos, the fourth integer
 
 
 def test_compiled_step_allocates_no_array(atan_run):

@@ -21,7 +21,8 @@ gives its commands again:
 - :class:`CompiledStep` calls the compiled sampled loop's tick for the pair (the
   numba C callback that :mod:`shiptrack.sim.compiled.generated` writes from
   :mod:`shiptrack.sim.compiled.sampled_driver`: the same kernels as
-  ``simulate_sampled_compiled``) through ``cffi`` (else ``ctypes``) on arrays
+  ``simulate_sampled_compiled``; its ``tick_packed`` entry, which takes the
+  arguments as two arrays) through ``cffi`` (else ``ctypes``) on arrays
   allocated once at construction.  A step writes the measurement into those arrays, calls the tick
   and returns a view of the command: no array is allocated per step (the view is
   the same object every step and is overwritten by the next one: copy it to keep
@@ -89,34 +90,29 @@ def _c_types() -> tuple[str, ...]:
     return out[1:]
 
 
-def _caller(address: int, arguments: tuple[int, ...]):
-    """The compiled tick at ``address`` as a Python callable, and its fixed arguments.
+def _caller(address: int, pointers: np.ndarray, integers: np.ndarray):
+    """The compiled packed tick at ``address`` as a Python callable, and its arguments.
 
-    ``arguments``: the tick's arguments after ``t`` (addresses for its ``double*``,
-    values for its ``int64_t``; :func:`_c_types`).  ``cffi`` where it is installed
-    (about 1.3 us a call here), else ``ctypes`` with plain addresses (about 2.1 us:
-    ctypes converts ints faster than typed pointers).  Returns ``(function,
-    arguments after t, "cffi" or "ctypes", what keeps them valid)``.
+    ``tick_packed(t, pointers, integers)`` (:mod:`shiptrack.sim.compiled.sampled_driver`):
+    the tick's arguments after ``t`` in two arrays, so that 3 arguments cross from
+    Python instead of 19.  ``cffi`` where it is installed, else ``ctypes``.  Returns
+    ``(function, arguments after t, "cffi" or "ctypes", what keeps them valid)``.
     """
-    kinds = _c_types()
-    if len(arguments) != len(kinds):
-        raise RuntimeError(f"the tick takes {len(kinds)} arguments after t, got "
-                           f"{len(arguments)}")
     try:
         import cffi
     except ImportError:
         cffi = None
     if cffi is not None:
         ffi = cffi.FFI()
-        function = ffi.cast(f"int64_t(*)(double, {', '.join(kinds)})", address)
-        args = tuple(ffi.cast("double*", a) if kind == "double*" else a
-                     for a, kind in zip(arguments, kinds))
+        function = ffi.cast("int64_t(*)(double, double**, int64_t*)", address)
+        args = (ffi.cast("double**", pointers.ctypes.data),
+                ffi.cast("int64_t*", integers.ctypes.data))
         return function, args, "cffi", ffi
     import ctypes
 
-    ctype = {"double*": ctypes.c_void_p, "int64_t": ctypes.c_int64}
-    proto = ctypes.CFUNCTYPE(ctypes.c_int64, ctypes.c_double, *(ctype[k] for k in kinds))
-    return proto(address), tuple(arguments), "ctypes", None
+    proto = ctypes.CFUNCTYPE(ctypes.c_int64, ctypes.c_double, ctypes.c_void_p,
+                             ctypes.c_void_p)
+    return proto(address), (pointers.ctypes.data, integers.ctypes.data), "ctypes", None
 
 
 class ReadableStep:
@@ -233,7 +229,8 @@ class CompiledStep:
         self._as = np.zeros(1)
         self._as_next = np.zeros(1)
         self._k = k
-        address = driver(*pack["pair"]).tick.address
+        sd = driver(*pack["pair"])  # the pair's generated module
+        address = sd.tick_packed.address
         cpar, opar = pack["cpar"], pack["opar"]
         arguments = (self._p.ctypes.data, cpar.ctypes.data, cpar.size, opar.ctypes.data,
                      opar.size, self._cs.ctypes.data, self._cs_next.ctypes.data,
@@ -241,12 +238,22 @@ class CompiledStep:
                      self._ob.size, self._io.ctypes.data, int(pack["blk"][k.B_CSTATUS]),
                      self._ap.ctypes.data, 0, self._as.ctypes.data, self._as_next.ctypes.data,
                      0)
-        self._tick, self._args, self.caller, self._keep = _caller(address, arguments)
+        kinds = _c_types()  # the tick's order, split into its pointers and its integers
+        if len(arguments) != len(kinds) or kinds.count("double*") != sd.N_PACKED_POINTERS:
+            raise RuntimeError(f"the tick takes {len(kinds)} arguments after t, "
+                               f"{kinds.count('double*')} of them pointers: repack them")
+        self._pointers = np.array([a for a, c in zip(arguments, kinds) if c == "double*"],
+                                  dtype=np.uintp)
+        self._integers = np.array([a for a, c in zip(arguments, kinds) if c != "double*"],
+                                  dtype=np.int64)
+        self._tick, self._args, self.caller, self._keep = _caller(
+            address, self._pointers, self._integers)
         # the measurement goes in through cffi's pointer where there is one (an item
         # assignment on it is cheaper than numpy's); the same memory as self._io
         if k.IO_MEAS != 0:
             raise RuntimeError("the tick's measurement must open its io array (IO_MEAS = 0)")
-        self._in = self._args[11] if self.caller == "cffi" else self._io
+        self._in = (self._keep.cast("double*", self._io.ctypes.data)
+                    if self.caller == "cffi" else self._io)
         self._command = self._io[k.IO_CMD:k.IO_CMD + 3]
         self._estimate = self._io[k.IO_EST:k.IO_EST + 6]
         self.reset()

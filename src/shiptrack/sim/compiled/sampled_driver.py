@@ -18,6 +18,12 @@ over the period that just ended), the controller's input and step, the end code 
 controller reports, the allocator's step (with a thruster layout: ``ALLOCATOR``,
 ``HAS_ALLOCATOR``), and the force the controller expects over the next period.
 
+:func:`tick_packed` is the same tick with its 18 arguments after ``t`` packed into
+two arrays (the pointers, the integers): the real-time step
+(:mod:`shiptrack.sim.realtime`) calls it from Python, where each argument that
+crosses costs (3 instead of 19 arguments: about 1 us less a call through cffi).
+Both call :func:`tick_body`, compiled into each.
+
 The header below makes the template importable on its own (a controller that
 commands nothing, no observer); its tick is never compiled from here.
 """
@@ -26,7 +32,7 @@ from __future__ import annotations
 
 import math
 
-from numba import carray, cfunc
+from numba import carray, cfunc, njit, types
 
 # -- generated header: begin --
 from shiptrack.sim.compiled.sampled_kernels import no_allocator as ALLOCATOR
@@ -61,12 +67,20 @@ from shiptrack.sim.compiled.sampled_kernels import (  # noqa: E402
     expected_force,
 )
 
-__all__ = ["tick"]
+__all__ = ["tick", "tick_packed", "tick_body", "PACKED_SIGNATURE", "N_PACKED_POINTERS",
+           "N_PACKED_INTEGERS"]
+
+#: :func:`tick_packed`'s signature: ``end = tick_packed(t, pointers, integers)``.
+PACKED_SIGNATURE = types.int64(types.float64, types.CPointer(types.CPointer(types.float64)),
+                               types.CPointer(types.int64))
+#: Lengths of :func:`tick_packed`'s two arrays.
+N_PACKED_POINTERS = 11
+N_PACKED_INTEGERS = 7
 
 
-@cfunc(TICK_SIGNATURE, cache=True)
-def tick(t, p_, cp_, ncp, op_, nop, cs_, cs_next_, ncs, ob_, ob_next_, nos, io_,
-         cstatus, ap_, nap, as_, as_next_, nas):  # pragma: no cover (numba)
+@njit(cache=True)
+def tick_body(t, p_, cp_, ncp, op_, nop, cs_, cs_next_, ncs, ob_, ob_next_, nos, io_,
+              cstatus, ap_, nap, as_, as_next_, nas):  # pragma: no cover (numba)
     """One tick of the blocks at ``t``; returns the end code (``END_T_FINAL``: go on).
 
     Arguments are pointers (with lengths) to the run's parameters ``p``, the
@@ -120,3 +134,20 @@ def tick(t, p_, cp_, ncp, op_, nop, cs_, cs_next_, ncs, ob_, ob_next_, nos, io_,
         expected_force(p, p[P_H], command, io[IO_EXPECTED:IO_EXPECTED + 3],
                        io[IO_ESEG:IO_ESEG + 15].reshape((5, 3)), tau_obs)
     return end
+
+
+@cfunc(TICK_SIGNATURE, cache=True)
+def tick(t, p_, cp_, ncp, op_, nop, cs_, cs_next_, ncs, ob_, ob_next_, nos, io_,
+         cstatus, ap_, nap, as_, as_next_, nas):  # pragma: no cover (numba)
+    """One tick of the blocks at ``t`` (:func:`tick_body`, the loop's C callback)."""
+    return tick_body(t, p_, cp_, ncp, op_, nop, cs_, cs_next_, ncs, ob_, ob_next_, nos, io_,
+                     cstatus, ap_, nap, as_, as_next_, nas)
+
+
+@cfunc(PACKED_SIGNATURE, cache=True)
+def tick_packed(t, ptr, n):  # pragma: no cover (numba)
+    """:func:`tick` with its arguments after ``t`` in two arrays, in their order:
+    ``ptr`` = ``p, cp, op, cs, cs_next, ob, ob_next, io, ap, as, as_next`` (11) and
+    ``n`` = ``ncp, nop, ncs, nos, cstatus, nap, nas`` (7)."""
+    return tick_body(t, ptr[0], ptr[1], n[0], ptr[2], n[1], ptr[3], ptr[4], n[2], ptr[5],
+                     ptr[6], n[3], ptr[7], n[4], ptr[8], n[5], ptr[9], ptr[10], n[6])

@@ -211,10 +211,16 @@ def ekf_predict(x: np.ndarray, P: np.ndarray, tau: np.ndarray, h: float, nsub: i
     for i in range(n):
         for j in range(n):
             F[i, j] = 1.0 if i == j else 0.0
-    for _ in range(nsub):
+    for step in range(nsub):
         model_jacobian(x, par, A)
-        # T F = F + dtA (F + dtA/2 (F + dtA/3 (F + dtA/4 F)))
-        jacobian_times(A, F, dt / 4.0, F, Y)
+        # T F = F + dtA (F + dtA/2 (F + dtA/3 (F + dtA/4 F))); at the first substep
+        # F = I, and its innermost level is I + dtA/4
+        if step == 0:
+            for i in range(n):
+                for j in range(n):
+                    Y[i, j] = (1.0 if i == j else 0.0) + dt / 4.0 * A[i, j]
+        else:
+            jacobian_times(A, F, dt / 4.0, F, Y)
         jacobian_times(A, Y, dt / 3.0, F, Z)
         jacobian_times(A, Z, dt / 2.0, F, Y)
         jacobian_times(A, Y, dt, F, Z)
