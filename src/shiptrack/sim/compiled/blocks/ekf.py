@@ -18,6 +18,9 @@ The same equations as the readable form, in another order of the same sums
   bias rows stay diagonal, since ``A``'s columns ``x, y`` are zero and its bias
   rows diagonal; the series ``T F`` is evaluated by Horner's rule,
   ``F + dtA (F + dtA/2 (F + dtA/3 (F + dtA/4 F)))``.
+
+The substeps per period are the readable form's ``n_sub`` (``PE_NSUB``; one on every
+built-in scenario since issue 22, :func:`shiptrack.control.observers.ekf_substeps`).
 """
 
 from __future__ import annotations
@@ -159,7 +162,8 @@ def jacobian_times(A: np.ndarray, X: np.ndarray, c: float, F: np.ndarray,
     Only ``A``'s possible nonzeros enter (31 of 81): rows ``x, y``: columns ``psi,
     u, v``; row ``psi``: ``r``; rows ``nu``: ``psi`` to ``b``; rows ``b``: their
     diagonal.  Row by row (``out_i = F_i + c sum_k A_ik X_k``, each entry summed over
-    ``k`` in order), so the loops over a row's columns vectorise.
+    ``k`` in order), so the loops over a row's columns vectorise.  ``out`` must be
+    neither ``X`` nor ``F``.
     """
     for i in range(2):
         a2, a3, a4 = A[i, 2], A[i, 3], A[i, 4]
