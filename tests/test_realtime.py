@@ -14,6 +14,7 @@ import pytest
 
 import shiptrack
 from shiptrack.blocks import Measurement
+from shiptrack.sim import realtime
 from shiptrack.sim.realtime import CompiledStep, ReadableStep, as_measurement, realtime_step
 
 
@@ -73,6 +74,23 @@ def test_compiled_ekf_pd_step_matches_the_readable_run(ekf_pd_run):
     cmd = _replay(realtime_step(sc, engine="compiled"), run)
     scale = np.max(np.abs(run.tau_command))
     assert np.max(np.abs(cmd - run.tau_command)) <= 1e-9 * scale
+
+
+def test_compiled_step_packs_every_argument_of_the_tick(ekf_pd_run):
+    """The step calls ``tick_packed`` with the tick's arguments in ``TICK_SIGNATURE``'s
+    order (19 since the allocator's five; the step once passed the first 14 only)."""
+    from shiptrack.sim.compiled.generated import driver
+    from shiptrack.sim.compiled.sampled_kernels import TICK_SIGNATURE
+
+    kinds = realtime._c_types()
+    assert len(kinds) + 1 == len(TICK_SIGNATURE.args) == 19
+    stepper = realtime_step(ekf_pd_run[0], engine="compiled")
+    sd = driver(*stepper._pack["pair"])
+    assert len(stepper._args) == 2
+    assert stepper._pointers.size == kinds.count("double*") == sd.N_PACKED_POINTERS
+    assert stepper._integers.size == len(kinds) - sd.N_PACKED_POINTERS == sd.N_PACKED_INTEGERS
+    assert stepper._pointers[7] == stepper._io.ctypes.data  # io, the eighth pointer
+    assert stepper._integers[3] == stepper._ob.size  # nos, the fourth integer
 
 
 def test_compiled_step_allocates_no_array(atan_run):
