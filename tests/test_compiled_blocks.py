@@ -236,3 +236,57 @@ def test_a_compiled_form_that_breaks_its_own_sizes_is_refused_naming_them():
         from shiptrack.sim.compiled.generated import driver
 
         driver(pack_blocks(p, bad)["pair"][0], None, True)
+
+
+class _DividingLaw:
+    """Commands ``1 / params[0]`` from t = 0.5 s on, with ``params[0] = 0``: a float
+    division by zero inside a compiled block (numba raises ZeroDivisionError)."""
+
+    inputs = "state"
+
+    def __init__(self, reference, period):
+        self.reference, self.period = reference, period
+
+    def initial_state(self):
+        return np.zeros(0)
+
+    def step(self, state, y, t):
+        return np.zeros(3) if t < 0.5 else np.array([1.0 / 0.0, 0.0, 0.0]), state
+
+    def compiled(self):
+        from shiptrack.blocks import CompiledForm
+
+        kernel = importlib.import_module("st_div_plugin.kernel")
+        return CompiledForm(kernel.step, np.array([0.0]), 0)
+
+
+def test_an_exception_in_a_compiled_block_ends_the_run_with_a_reason(tmp_path, monkeypatch):
+    """The tick is a C callback, which cannot pass an exception on: without the tick's own
+    catch numba prints it and the run goes on, reported ok (found with a stale cache)."""
+    pkg = tmp_path / "st_div_plugin"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "kernel.py").write_text(textwrap.dedent("""
+        from numba import njit
+
+        @njit(cache=True)
+        def step(state, y, t, params, out_command, out_state):
+            out_command[0] = 0.0
+            out_command[1] = 0.0
+            out_command[2] = 0.0
+            if t >= 0.5:
+                out_command[0] = 1.0 / params[0]
+        """))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    from shiptrack.sim.compiled.sampled import simulate_sampled_compiled
+    from shiptrack.sim.result import Status
+
+    base = load_scenario("realistic-monohull", {"simulation.t_final": 2.0})
+    s = base.sampled
+    law = _DividingLaw(base.reference, s.controller.period)
+    r = simulate_sampled_compiled(law, s.plant, base.eta0, base.nu0, sensors=s.sensors,
+                                  actuators=s.actuators, environment=s.environment,
+                                  options=s.options, reference=base.reference)
+    assert r.status == Status.SOLVER_FAILED
+    assert "compiled block" in r.message and "raised an exception at t = 0.5 s" in r.message
+    assert r.t[-1] == pytest.approx(0.5)

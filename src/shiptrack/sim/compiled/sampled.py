@@ -793,6 +793,10 @@ def _message(code: int, f: Array, controller: SampledController, opts: LoopOptio
         return "the observer's estimate is not finite"
     if code == k.END_ESTIMATE_NONFINITE:
         return f"non-finite state estimate at t = {t0:.6g} s"
+    if code == k.END_BLOCK_ERROR:
+        return (f"a compiled block (controller, observer or allocator) raised an exception "
+                f"at t = {t0:.6g} s, e.g. a division by zero; numba cannot say which or "
+                "why: run the readable loop (simulation.engine = \"reference\") to see it")
     if code == k.END_COMMAND_NONFINITE:
         return f"non-finite command at t = {t0:.6g} s"
     return "reached t_final"

@@ -49,6 +49,7 @@ BIAS_AT = -1
 # -- generated header: end --
 
 from shiptrack.sim.compiled.sampled_kernels import (  # noqa: E402
+    END_BLOCK_ERROR,
     END_OBSERVER_NONFINITE,
     END_T_FINAL,
     IO_CMD,
@@ -156,9 +157,16 @@ def tick_body(t, p_, cp_, ncp, op_, nop, cs_, cs_next_, ncs, ob_, ob_next_, nos,
 @cfunc(TICK_SIGNATURE, cache=True)
 def tick(t, p_, cp_, ncp, op_, nop, cs_, cs_next_, ncs, ob_, ob_next_, nos, io_,
          cstatus, ap_, nap, as_, as_next_, nas):  # pragma: no cover (numba)
-    """One tick of the blocks at ``t`` (:func:`tick_body`, the loop's C callback)."""
-    return tick_body(t, p_, cp_, ncp, op_, nop, cs_, cs_next_, ncs, ob_, ob_next_, nos, io_,
-                     cstatus, ap_, nap, as_, as_next_, nas)
+    """One tick of the blocks at ``t`` (:func:`tick_body`, the loop's C callback).
+
+    An exception a block raises (a C callback cannot pass it on) ends the run with
+    ``END_BLOCK_ERROR``.
+    """
+    try:
+        return tick_body(t, p_, cp_, ncp, op_, nop, cs_, cs_next_, ncs, ob_, ob_next_, nos,
+                         io_, cstatus, ap_, nap, as_, as_next_, nas)
+    except Exception:  # noqa: BLE001 (numba catches no narrower class)
+        return END_BLOCK_ERROR
 
 
 @cfunc(PACKED_SIGNATURE, cache=True)
@@ -166,5 +174,9 @@ def tick_packed(t, ptr, n):  # pragma: no cover (numba)
     """:func:`tick` with its arguments after ``t`` in two arrays, in their order:
     ``ptr`` = ``p, cp, op, cs, cs_next, ob, ob_next, io, ap, as, as_next`` (11) and
     ``n`` = ``ncp, nop, ncs, nos, cstatus, nap, nas`` (7)."""
-    return tick_body(t, ptr[0], ptr[1], n[0], ptr[2], n[1], ptr[3], ptr[4], n[2], ptr[5],
-                     ptr[6], n[3], ptr[7], n[4], ptr[8], n[5], ptr[9], ptr[10], n[6])
+    try:
+        return tick_body(t, ptr[0], ptr[1], n[0], ptr[2], n[1], ptr[3], ptr[4], n[2],
+                         ptr[5], ptr[6], n[3], ptr[7], n[4], ptr[8], n[5], ptr[9], ptr[10],
+                         n[6])
+    except Exception:  # noqa: BLE001 (as in tick)
+        return END_BLOCK_ERROR

@@ -153,6 +153,10 @@ END_OBSERVER_NONFINITE = 7  # the observer's estimate is not finite
 END_ESTIMATE_NONFINITE = 8  # a full-state law got a non-finite estimate
 END_COMMAND_NONFINITE = 9  # a full-state law's command is not finite
 END_STEP_BUDGET = 10  # a tick used up its plant-evaluation budget (a stiff plant)
+#: A compiled block (controller, observer or allocator) raised an exception in the tick,
+#: e.g. a float division by zero: a C callback cannot pass the exception on, so the tick
+#: catches it and ends the run with this code (else numba prints it and the run goes on).
+END_BLOCK_ERROR = 11
 
 #: The per-tick plant-evaluation budget, ``BASE + PER_SECOND * h``: the values of
 #: :mod:`shiptrack.sim.options` (repeated here, because numba's cache would not see a
@@ -1097,7 +1101,8 @@ def status_of(end: int) -> int:
         return STATUS_OK
     if end == END_SINGULAR:
         return STATUS_FILTER_SINGULAR
-    if end == END_STEP_TOO_SMALL or end == END_STATE_NONFINITE or end == END_STEP_BUDGET:
+    if (end == END_STEP_TOO_SMALL or end == END_STATE_NONFINITE or end == END_STEP_BUDGET
+            or end == END_BLOCK_ERROR):
         return STATUS_SOLVER_FAILED
     return STATUS_DIVERGED
 
