@@ -42,8 +42,12 @@ import numpy as np
 from shiptrack.blocks import Measurement, describe
 from shiptrack.model.dynamics import wrap_angle
 from shiptrack.sim.result import Status
-from shiptrack.sim.sampled_loop import SampledResult, control_initial, control_tick
-from shiptrack.world.reference import tracking_error
+from shiptrack.sim.sampled_loop import (
+    SampledResult,
+    _record_tick,
+    control_initial,
+    control_tick,
+)
 
 __all__ = ["simulate_fmu_plant", "simulate_scenario_fmu_plant", "check_plant_fmu",
            "read_description", "PLANT_NAMES"]
@@ -347,15 +351,7 @@ def _run(plant: _CoSimFMU, controller: Any, observer: Any, reference: Any, h: fl
         command, _, control, report, oreport = control_tick(controller, observer, control,
                                                             meas, t, truth=y)
         eta_d = reference.evaluate(t)[0]
-        rec["t"].append(t)
-        rec["eta"].append(y[:3])
-        rec["nu"].append(y[3:])
-        rec["eta_d"].append(eta_d)
-        rec["e"].append(tracking_error(y[:3], eta_d))
-        rec["pos"].append(np.full(2, np.nan) if meas.position is None else meas.position)
-        rec["hdg"].append(np.nan if meas.heading is None else meas.heading)
-        rec["gyro"].append(np.nan if meas.yaw_rate is None else meas.yaw_rate)
-        rec["cmd"].append(command)
+        _record_tick(rec, t, y, eta_d, meas, command)
         for key, value in ({} if report is None else report.signals).items():
             sig_rec.setdefault(key, []).append(np.array(value, dtype=float))
         rec["applied"].append(np.array(fmu.getReal(vr_applied)) if vr_applied
