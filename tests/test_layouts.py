@@ -161,6 +161,7 @@ BAD = [
     ("kt_forward = 15.306122448979592    # 300e3 N / (140 RPM)^2\nkq_forward = 6.730148555487011\n"
      "max_rpm = 140.0\ntime_constant = 1.0\nthrust_rate = 3.0e4",
      "kt_forward = -15.3\nmax_rpm = 140.0", "thrusters[0].kt_forward"),
+    ("thrust_rate = 3.0e4", "thrust_rate = 3.0e4\nweight = 0.0", "thrusters[0].weight"),
 ]
 
 
@@ -420,3 +421,28 @@ def test_run_prints_each_thruster():
                                    "300 kW; angle -0.500 to 0.250 rad, turned 4 rad")
     rec.update(energy_J=None, angle_min_rad=None)
     assert _thruster_line(rec) == "thruster az: at its limit 1.2 s"
+
+
+def test_per_thruster_weights_reach_both_allocators(tmp_path):
+    """``weight`` in a thruster's table: the pseudo-inverse is the weighted least-norm
+    solution ``W^-1 B^T (B W^-1 B^T)^-1 tau`` (computed here), and the QP's thrust weight
+    is ``allocation.thrust_weight`` times the file's weight."""
+    path = _bad_vessel(tmp_path, 'name = "bow-tunnel-1"', 'name = "bow-tunnel-1"\nweight = 4.0',
+                       name="weighted.toml")
+    layout = lib.load_file(path).layout
+    assert layout.weights == (4.0, 1.0, 1.0, 1.0)
+    assert lib.load_file(OSV_FILE).layout.weights is None
+    sc = shiptrack.load_scenario(str(_scenario_for(tmp_path, path)),
+                                 {"allocation.thrust_weight": 2.0})
+    assert sc.sampled.allocator.thrust_weights == (8.0, 2.0, 2.0, 2.0)
+    pinv = shiptrack.load_scenario(str(_scenario_for(tmp_path, path)),
+                                   {"allocation.type": "pinv"}).sampled.allocator
+    B = configuration_matrix(layout)
+    w_inv = 1.0 / np.array([4.0, 1.0, 1.0, 1.0])
+    tau = np.array([2.0e4, 3.0e4, 1.0e5])
+    expected = w_inv * (B.T @ np.linalg.solve((B * w_inv) @ B.T, tau))
+    got = pinv._solver.allocate(tau).thrust
+    np.testing.assert_allclose(got, expected, rtol=1e-10)
+    plain = shiptrack.load_scenario(str(_scenario_for(tmp_path, OSV_FILE)),
+                                    {"allocation.type": "pinv"}).sampled.allocator
+    assert abs(got[0]) < abs(plain._solver.allocate(tau).thrust[0])  # used less

@@ -226,9 +226,10 @@ def _allocation(cfg: dict[str, Any], record: VesselRecord, period: float):
         thrusters = ThrusterDynamics(layout)
     except LayoutError as exc:
         raise ScenarioError(where, str(exc)) from None
+    per = layout.weights or (1.0,) * len(layout.thrusters)  # the file's thrusters[i].weight
     if cfg["allocation.type"] == "pinv":
-        return PseudoInverseAllocation(layout, period), thrusters
-    weights = (float(cfg["allocation.thrust_weight"]),) * len(layout.thrusters)
+        return PseudoInverseAllocation(layout, period, weights=layout.weights), thrusters
+    weights = tuple(float(cfg["allocation.thrust_weight"]) * w for w in per)
     cost = cfg["allocation.cost"]
     if cost == "auto":  # the power model needs every shaft's torque coefficient
         cost = ("power" if all(t.shaft.kq_forward is not None for t in layout.thrusters)

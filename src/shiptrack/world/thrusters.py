@@ -421,18 +421,28 @@ class ThrusterLayout:
     """A vessel's thrusters, validated.
 
     ``underactuated = True`` admits a layout whose attainable directions span
-    fewer than 3 dimensions (e.g. a single propeller and rudder).
+    fewer than 3 dimensions (e.g. a single propeller and rudder).  ``weights``:
+    one allocation weight ``> 0`` per thruster (the vessel file's ``weight``;
+    ``None``: all 1), a factor on the QP's thrust weight ``w_i`` and the pseudo-inverse's
+    ``W`` (a larger weight uses that thruster less).
     """
 
     thrusters: tuple
     underactuated: bool = False
     name: str = ""
+    weights: tuple[float, ...] | None = None
     rank: int = field(init=False)
 
     def __post_init__(self):
         object.__setattr__(self, "thrusters", tuple(self.thrusters))
         if not self.thrusters:
             raise LayoutError("thrusters: a layout needs at least one thruster")
+        if self.weights is not None:
+            w = tuple(float(x) for x in self.weights)
+            if len(w) != len(self.thrusters) or not all(math.isfinite(x) and x > 0 for x in w):
+                raise LayoutError(f"thrusters.weight: one finite weight > 0 per thruster "
+                                  f"({len(self.thrusters)}), got {self.weights!r}")
+            object.__setattr__(self, "weights", w)
         for t in self.thrusters:
             if not isinstance(t, (MainPropeller, TunnelThruster, AzimuthThruster,
                                   RudderPropeller)):
@@ -608,7 +618,8 @@ def force_rate_budget(layout: ThrusterLayout) -> Array:
 
 # --------------------------------------------------------------------------- parser
 _COMMON = ("type", "name", "l_x", "l_y", "kt_forward", "kt_reverse", "kq_forward",
-           "kq_reverse", "max_rpm", "min_rpm", "time_constant", "shaft_accel", "thrust_rate")
+           "kq_reverse", "max_rpm", "min_rpm", "time_constant", "shaft_accel", "thrust_rate",
+           "weight")
 #: Keys of one ``[[thrusters]]`` table, by ``type``.
 THRUSTER_KEYS: dict[str, tuple[str, ...]] = {
     "main": _COMMON,
@@ -624,6 +635,7 @@ _LIMITS = (("kt_forward", "> 0"), ("kt_reverse", ">= 0"), ("kq_forward", ">= 0")
            ("kq_reverse", ">= 0"), ("max_rpm", "> 0"),
            ("min_rpm", ">= 0 (the reverse limit as a positive number)"), ("shaft_accel", "> 0"),
            ("time_constant", ">= 0"), ("thrust_rate", "> 0 (omit it for no limit)"),
+           ("weight", "> 0 (the allocation weight; default 1)"),
            ("angle_rate", ">= 0 (0: a fixed azimuth)"), ("angle_time_constant", ">= 0"),
            ("rudder_max", "> 0"), ("rudder_rate", "> 0"), ("rudder_area", "> 0"),
            ("propeller_diameter", "> 0"), ("lift_slope", "> 0"), ("drag_coefficient", ">= 0"),
@@ -713,8 +725,10 @@ def parse_layout(tables: Any, *, underactuated: bool = False, name: str = "") ->
     """
     if not isinstance(tables, list):
         raise LayoutError("thrusters must be an array of tables ([[thrusters]])")
-    return ThrusterLayout(tuple(_one(t, i) for i, t in enumerate(tables)),
-                          underactuated=underactuated, name=name)
+    thrusters = tuple(_one(t, i) for i, t in enumerate(tables))
+    weights = (tuple(float(t.get("weight", 1.0)) for t in tables)
+               if any("weight" in t for t in tables) else None)
+    return ThrusterLayout(thrusters, underactuated=underactuated, name=name, weights=weights)
 
 
 def supply_vessel_layout() -> ThrusterLayout:
