@@ -52,7 +52,7 @@ from shiptrack.world.environment import (
 )
 from shiptrack.world.propulsion import ThrusterDynamics
 from shiptrack.world.reference import Reference
-from shiptrack.world.sensors import Compass, Gnss, SensorSuite
+from shiptrack.world.sensors import Compass, Gnss, SensorSuite, YawRateGyro
 from shiptrack.world.thrusters import LayoutError, ThrusterLayout
 from shiptrack.world.vessel_library import VesselRecord, layout_thrust
 
@@ -290,7 +290,9 @@ def sampled_setup(
         if method is not None:  # else the loop's non-stiff default (the plant is not stiff)
             loop["method"] = method
         sensors = SensorSuite(gnss=_sensor(Gnss, cfg, "gnss"),
-                              compass=_sensor(Compass, cfg, "compass"))
+                              compass=_sensor(Compass, cfg, "compass"),
+                              gyro=(_sensor(YawRateGyro, cfg, "gyro") if cfg["gyro.enabled"]
+                                    else None))
         allocator = thrusters = None
         actuators = _actuators(cfg)
         if record.layout is not None:  # the layout replaces the per-axis thrusters

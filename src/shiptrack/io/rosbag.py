@@ -158,19 +158,27 @@ class _Messages:
             longitude=float(lon), altitude=float(alt), position_covariance=np.zeros(9),
             position_covariance_type=T["sensor_msgs/msg/NavSatFix"].COVARIANCE_TYPE_UNKNOWN)
 
-    def imu(self, stamp: int, psi: float, r: float):
-        """Heading (orientation) and yaw rate; a missing one has covariance[0] = -1 (REP 145)."""
+    def imu(self, stamp: int, psi: float, r: float, var_psi: float = 0.0,
+            var_r: float = 0.0):
+        """Heading (orientation) and yaw rate; a missing one has covariance[0] = -1 (REP 145).
+
+        A present one's covariance (row-major 3x3, FLU axes) carries the sensor's
+        white-noise variance ``var_psi`` (rad^2) or ``var_r`` ((rad/s)^2) at the
+        z-z entry ``[8]``; the unmeasured axes are 0.
+        """
         none = np.zeros(9)
         none[0] = -1.0
         has_psi, has_r = math.isfinite(psi), math.isfinite(r)
+        cov_psi, cov_r = np.zeros(9), np.zeros(9)
+        cov_psi[8], cov_r[8] = float(var_psi), float(var_r)
         yaw = math.pi / 2 - psi if has_psi else 0.0
         return self.T["sensor_msgs/msg/Imu"](
             header=self.header(stamp, BODY_FRAME),
             orientation=self.quat(yaw) if has_psi else
             self.T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
-            orientation_covariance=np.zeros(9) if has_psi else none,
+            orientation_covariance=cov_psi if has_psi else none,
             angular_velocity=self.vec(0.0, 0.0, -r if has_r else 0.0),
-            angular_velocity_covariance=np.zeros(9) if has_r else none.copy(),
+            angular_velocity_covariance=cov_r if has_r else none.copy(),
             linear_acceleration=self.vec(0.0, 0.0, 0.0),
             linear_acceleration_covariance=none.copy())
 
@@ -264,6 +272,8 @@ def _write_streams(run, msgs: _Messages, put, start: int, origin, meta: str) -> 
         lat, lon, alt = ned_to_geodetic(gnss[:, 0], gnss[:, 1], 0.0, origin=origin)
     psi_m = c.get("psi_meas")
     r_m = c.get("r_meas")
+    var = {n: float(run.config.get(f"{n}.noise_std", 0.0) or 0.0) ** 2
+           for n in ("compass", "gyro")}  # the recorded scenario's white-noise variances
     for k in range(len(t)):
         s = int(stamps[k])
         if pose is not None:
@@ -278,7 +288,7 @@ def _write_streams(run, msgs: _Messages, put, start: int, origin, meta: str) -> 
         psi = float(psi_m[k]) if psi_m is not None else math.nan
         r = float(r_m[k]) if r_m is not None else math.nan
         if math.isfinite(psi) or math.isfinite(r):
-            put("imu", s, msgs.imu(s, psi, r))
+            put("imu", s, msgs.imu(s, psi, r, var["compass"], var["gyro"]))
 
 
 def _iter_bag(path: Path, topics: set[str]):

@@ -874,7 +874,7 @@ def _check_work(cfg: dict[str, Any]) -> None:
         raise _over("controller.rate", "controller ticks, simulation.t_final * rate", ticks,
                     MAX_TICKS)
     samples = 0
-    for sensor in ("gnss", "compass"):
+    for sensor in ("gnss", "compass") + (("gyro",) if cfg["gyro.enabled"] else ()):
         n = math.floor(t_final * float(cfg[f"{sensor}.rate"])) + 1
         if n > MAX_SENSOR_SAMPLES:
             raise _over(f"{sensor}.rate", "sensor samples, simulation.t_final * rate", n,

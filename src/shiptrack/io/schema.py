@@ -113,14 +113,15 @@ LIMITS: tuple[tuple[str, str, float, str], ...] = (
      MAX_SEGMENTS, "`disturbance.hold`"),
     ("controller ticks", "`simulation.t_final * controller.rate` (sampled loop)", MAX_TICKS,
      "`controller.rate`"),
-    ("sensor samples", "`simulation.t_final * gnss.rate`, and the same for `compass`",
-     MAX_SENSOR_SAMPLES, "`gnss.rate`, `compass.rate`"),
+    ("sensor samples", "`simulation.t_final * gnss.rate`, and the same for `compass` "
+     "(and `gyro` when `gyro.enabled`)",
+     MAX_SENSOR_SAMPLES, "`gnss.rate`, `compass.rate`, `gyro.rate`"),
     ("mission table", "rows of a mission's reference table, max(simulation.t_final, the "
      "mission's duration) / 0.1 s", MAX_TABLE_ROWS,
      "`simulation.t_final`, `mission.hold`, `mission.speed`, `mission.accel`"),
     ("sea-state work", f"(wave components ({WAVE_COMPONENTS}) when `waves.hs > 0` + gust "
-     f"components ({GUST_COMPONENTS}) when wind gusts are on) x (ticks + GNSS and compass "
-     "samples)", MAX_SEA_WORK, "`waves.hs` or `wind.gusts`"),
+     f"components ({GUST_COMPONENTS}) when wind gusts are on) x (ticks + GNSS, compass "
+     "and gyro samples)", MAX_SEA_WORK, "`waves.hs` or `wind.gusts`"),
 )
 
 
@@ -298,6 +299,25 @@ _SENSOR_KEYS = [
            low=0.0, high=0.99),
         _s(f"{sensor}.seed", "int", 0, "", f"{what} noise and dropout seed.", low=0),
     )
+]
+
+#: The yaw-rate gyro (``YawRateGyro``, body-frame ``r``): absent unless ``gyro.enabled``
+#: (an absent GNSS or compass would be ideal; an absent gyro is none, so it needs a switch).
+_GYRO_KEYS = [
+    _s("gyro.enabled", "bool", False, "",
+       "Fit a yaw-rate gyro (body-frame r, rad/s): recorded as `r_meas`, exported as the "
+       "Imu angular velocity and NMEA ROT. false (default): no gyro, the other `gyro.*` "
+       "keys are unused. Neither the atan law nor the observers read it."),
+    _s("gyro.rate", "float", 10.0, "Hz", "Gyro sample rate.", low=0.0, strict=True,
+       high=1e4),
+    _s("gyro.latency", "float", 0.0, "s", "Gyro delay.", low=0.0, high=60.0),
+    _s("gyro.noise_std", "float", 0.0, "rad/s", "Gyro white-noise std.", low=0.0),
+    _s("gyro.bias", "float", 0.0, "rad/s", "Gyro constant bias."),
+    _s("gyro.random_walk", "float", 0.0, "rad/s/sqrt(s)",
+       "Gyro bias random-walk intensity.", low=0.0),
+    _s("gyro.dropout", "float", 0.0, "", "Gyro probability of a missing sample.",
+       low=0.0, high=0.99),
+    _s("gyro.seed", "int", 0, "", "Gyro noise and dropout seed.", low=0),
 ]
 
 KEYS: dict[str, Key] = {
@@ -548,6 +568,7 @@ KEYS: dict[str, Key] = {
               ("k3", "N/(m s), N/(m s), N m/(rad s)", "bias"),
               ("k4", "N/m, N/m, N m/rad", "velocity"))],
         *_SENSOR_KEYS,
+        *_GYRO_KEYS,
         _s("actuators.limit", "vec3s", math.inf, "N, N, N m",
            "Saturation per axis (inf: none).", low=0.0, strict=True, allow_inf=True),
         _s("actuators.rate_limit", "vec3s", math.inf, "N/s, N/s, N m/s",

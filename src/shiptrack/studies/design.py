@@ -279,7 +279,8 @@ def cost_setup(source: str, overrides: Mapping[str, Any], sc: Any) -> _Setup:
     cfg = sc.config or {}
     sampled = sc.sampled is not None
     rate = float(cfg.get("controller.rate", 10.0)) if sampled else None
-    noise = sampled and any(float(cfg.get(k, 0.0) or 0.0) > 0 for k in _NOISE_KEYS)
+    noise = sampled and any(float(cfg.get(k, 0.0) or 0.0) > 0 for k in _NOISE_KEYS
+                            if not k.startswith("gyro.") or cfg.get("gyro.enabled"))
     limit = cfg.get("actuators.limit") if sampled else None
     if limit is not None and np.all(np.isfinite(np.broadcast_to(np.asarray(limit, float), 3))):
         budget = tuple(float(x) for x in np.broadcast_to(np.asarray(limit, float), 3))
