@@ -130,12 +130,14 @@ def test_los_takes_an_observer_estimate():
     assert isinstance(sc.sampled.observer, ExtendedKalmanFilter)
 
 
-def test_tune_refuses_los_naming_the_key():
+def test_tune_refuses_an_unknown_los_law_naming_the_key():
+    """tune has a LOS space (tests/test_tune_los.py); a law it has none for is refused."""
     from shiptrack.studies.tune import free_parameters
 
     with pytest.raises(ScenarioError) as err:
-        free_parameters({"controller.type": "los", "observer.type": "none"})
-    assert err.value.where == "controller.type"
+        free_parameters({"controller.type": "los", "observer.type": "none",
+                         "guidance.law": "xlos", "vessel.preset": "otter"})
+    assert err.value.where == "guidance.law"
 
 
 def test_otter_waypoints_compiled_matches_readable_over_60_s():

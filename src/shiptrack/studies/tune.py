@@ -19,7 +19,13 @@ The free parameters (:func:`free_parameters`; ``docs/tuning.md``):
 * an observer: its bandwidth, as one factor on the rule's per-axis value
   (:data:`OBSERVER_FACTOR_BOUNDS`; the EKF's process noise follows it);
 * NMPC: its error weight, as one factor on ``nmpc.error_scale``
-  (:data:`NMPC_FACTOR_BOUNDS`), a reduced form: the readable loop only.
+  (:data:`NMPC_FACTOR_BOUNDS`), a reduced form: the readable loop only;
+* LOS path following (``controller.type = "los"``): the lookahead distance
+  ``guidance.lookahead`` (:data:`LOOKAHEAD_LENGTHS` ship lengths), the law's adaptation
+  gain (ALOS ``guidance.gamma``, :data:`GAMMA_BOUNDS`; ILOS ``guidance.kappa``,
+  :data:`KAPPA_BOUNDS`; plain LOS has none) and the heading autopilot's
+  ``guidance.heading_bandwidth`` (:data:`HEADING_BANDWIDTH_BOUNDS`), from the scenario's
+  own values; its error term is the cross-track RMS (:func:`path_cost`).
 
 The search: the rule's point; a coarse grid (one common factor on the rule's
 bandwidth, :data:`GRID_FACTORS`, times :data:`OBSERVER_GRID` for an observer) run by
@@ -63,7 +69,9 @@ __all__ = ["TuneOptions", "Param", "free_parameters", "tune", "write_report", "m
            "stored_entry", "tune_for_compare", "main_tune", "BANDWIDTH_BOUNDS", "DAMPING_BOUNDS",
            "OBSERVER_FACTOR_BOUNDS", "NMPC_FACTOR_BOUNDS", "GRID_FACTORS", "OBSERVER_GRID",
            "FORMAT", "TERMS", "BUDGET_TOLERANCE", "INFEASIBLE", "objective", "over_budget",
-           "stored_markdown", "write_stored_markdown", "STORED_SCENARIOS"]
+           "stored_markdown", "write_stored_markdown", "STORED_SCENARIOS",
+           "LOOKAHEAD_LENGTHS", "GAMMA_BOUNDS", "KAPPA_BOUNDS", "HEADING_BANDWIDTH_BOUNDS",
+           "path_cost"]
 
 FORMAT = "shiptrack-tune/1"
 #: Bounds of a per-axis bandwidth, rad/s (log-spaced search).
@@ -75,6 +83,25 @@ DAMPING_BOUNDS = (0.5, 1.2)
 OBSERVER_FACTOR_BOUNDS = (0.05, 20.0)
 #: Bounds of the factor on the NMPC's ``nmpc.error_scale``.
 NMPC_FACTOR_BOUNDS = (0.1, 10.0)
+#: Bounds of the LOS lookahead distance ``guidance.lookahead``, in ship lengths (the
+#: vessel's ``[dimensions]`` length): Fossen (2021, Sec. 12.4.2) gives 1.5 to 2.5 ship
+#: lengths as the usual choice; a longer one (MSS's Otter ALOS example of Fossen 2023, at
+#: 5 lengths) trades convergence for a quieter heading and rounder corners, so the search
+#: runs to 10 (docs/tuning.md).
+LOOKAHEAD_LENGTHS = (1.5, 10.0)
+#: Bounds of the ALOS gain ``guidance.gamma``, 1/(m s) (log-spaced).  Linearised on a leg,
+#: ``y_e' = -U (y_e / Delta + beta_hat - beta)``, ``beta_hat' = gamma y_e`` has natural
+#: frequency ``sqrt(gamma U)`` and damping ``sqrt(U / gamma) / (2 Delta)`` (Fossen 2023):
+#: at 2 m/s, 0.014 to 0.32 rad/s.
+GAMMA_BOUNDS = (1e-4, 5e-2)
+#: Bounds of the ILOS gain ``guidance.kappa`` (log-spaced).  Linearised, ``y_e' = -U (y_e +
+#: kappa y_int) / Delta``, ``y_int' = y_e / Delta`` has damping ``sqrt(U / kappa) / 2``
+#: (Fossen 2021, Sec. 12.4.3): 0.35 to 7 at 2 m/s.
+KAPPA_BOUNDS = (0.01, 4.0)
+#: Bounds of the heading autopilot's ``guidance.heading_bandwidth``, rad/s (log-spaced):
+#: below 0.5 the Otter's Munk moment swamps the autopilot (docs/missions.md: 0.3 lost the
+#: leg); at most 5, so that ``omega h <= 0.5`` at the usual 10 Hz.
+HEADING_BANDWIDTH_BOUNDS = (0.5, 5.0)
 #: Span of the coarse grid's common factor on the rule's bandwidth (log-spaced, ``grid``
 #: values).
 GRID_FACTORS = (0.25, 8.0)
@@ -176,12 +203,12 @@ def free_parameters(cfg: Mapping[str, Any]) -> list[Param]:
     records the rule's ``controller.bandwidth`` and ``observer.bandwidth``).
     """
     kind, obs = cfg["controller.type"], cfg["observer.type"]
-    if kind == "los":  # its gains are guidance.*, not controller.bandwidth: no space yet
-        from shiptrack.io.schema import ScenarioError
-
-        raise ScenarioError("controller.type", '"los" path following has no tuning space '
-                            "yet (its gains are the guidance.* keys); set them by hand "
-                            "(docs/missions.md)")
+    if kind == "los":
+        out = _los_parameters(cfg)
+        if obs != "none":
+            out.append(Param("observer.bandwidth", None, *OBSERVER_FACTOR_BOUNDS, True,
+                             tuple(float(x) for x in cfg["observer.bandwidth"])))
+        return out
     if kind == "atan":
         return [Param("controller.k2", None, -math.inf, 0.0, False)]
     if kind == "nmpc":
@@ -194,6 +221,64 @@ def free_parameters(cfg: Mapping[str, Any]) -> list[Param]:
         out.append(Param("observer.bandwidth", None, *OBSERVER_FACTOR_BOUNDS, True,
                          tuple(float(x) for x in cfg["observer.bandwidth"])))
     return out
+
+
+def _hull_length(cfg: Mapping[str, Any]) -> float:
+    """The vessel's ``[dimensions]`` length, m; :class:`ScenarioError` naming
+    ``guidance.lookahead`` when the vessel has none."""
+    from shiptrack.world import vessel_library
+
+    file, preset = cfg.get("vessel.file") or "", cfg.get("vessel.preset") or ""
+    try:
+        record = (vessel_library.load_file(file) if file
+                  else vessel_library.load(str(preset)) if preset else None)
+    except (KeyError, ValueError, OSError):
+        record = None
+    hull = getattr(record, "hull", None)
+    length = float(getattr(hull, "length", math.nan)) if hull is not None else math.nan
+    if not (math.isfinite(length) and length > 0):
+        raise ScenarioError("guidance.lookahead", "tuning LOS needs the vessel's length (its "
+                            "bounds are 1.5 to 10 ship lengths) and the vessel has no "
+                            "[dimensions] length; use a library vessel with one")
+    return length
+
+
+def _los_parameters(cfg: Mapping[str, Any]) -> list[Param]:
+    """LOS's free parameters: lookahead, the law's adaptation gain, heading bandwidth."""
+    law = cfg.get("guidance.law")
+    gain = {"alos": [Param("guidance.gamma", None, *GAMMA_BOUNDS, True)],
+            "ilos": [Param("guidance.kappa", None, *KAPPA_BOUNDS, True)], "los": []}
+    if law not in gain:
+        raise ScenarioError("guidance.law", f"tune knows no search space for LOS law "
+                            f"{show(law)}; valid: \"los\", \"ilos\", \"alos\"")
+    length = _hull_length(cfg)
+    out = [Param("guidance.lookahead", None, LOOKAHEAD_LENGTHS[0] * length,
+                 LOOKAHEAD_LENGTHS[1] * length, True), *gain[law]]
+    out.append(Param("guidance.heading_bandwidth", None, *HEADING_BANDWIDTH_BOUNDS, True))
+    return out
+
+
+def path_cost(row: Mapping[str, Any], *, bands: tuple[float, float], t_final: float,
+              budget: Any) -> dict[str, float]:
+    """The cost of one seed of a path follower (``controller.type = "los"``).
+
+    As :func:`shiptrack.studies.design.run_cost` with the pose error replaced by the
+    cross-track error (LOS has no time reference, so ``e_x`` measures the schedule, not
+    the path): ``E_d = min(cross_track_rms / report.settle_position, ERROR_CAP)``
+    (``ERROR_CAP`` for a run that did not end ``ok``), ``E_n = 0`` (no noise-only
+    variant), ``F``, ``S`` and ``X`` as design's, with design's weights.
+    """
+    if row.get("status") != "ok":
+        e = _d.ERROR_CAP
+    else:
+        ct = _d._num(row, "cross_track_rms_m") / bands[0]
+        e = min(ct, _d.ERROR_CAP) if math.isfinite(ct) else _d.ERROR_CAP
+    f = _d._force_term(row, t_final, budget)
+    s = _d._singular_term(row, t_final)
+    x = float(row.get("status") != "ok")
+    w = _d.WEIGHTS
+    cost = w["disturbance"] * e + w["force"] * f + w["singular"] * s + w["failure"] * x
+    return {"cost": cost, "E_d": e, "E_n": 0.0, "F": f, "S": s, "X": x}
 
 
 # --------------------------------------------------------------------------- points
@@ -245,6 +330,7 @@ class _Ctx:
     deterministic: bool
     evaluated: dict[str, dict]
     constrained: bool = False   # the peak-force budget is a constraint (continuous loop)
+    path: bool = False          # a path follower (LOS): path_cost, the cross-track error
 
 
 def over_budget(rows: list[Mapping[str, Any]], budget: Any) -> float:
@@ -284,9 +370,14 @@ def _summarise(ctx: _Ctx, point: dict[str, Any], by_variant: dict[str, list[dict
     for i in sorted(rows["disturbed"]):
         d = rows["disturbed"][i]
         n = rows["noise"][i] if "noise" in rows else None
-        c = _d.run_cost(d, n, bands=ctx.s.bands, t_final=ctx.s.t_final, budget=ctx.s.budget)
+        if ctx.path:
+            c = path_cost(d, bands=ctx.s.bands, t_final=ctx.s.t_final, budget=ctx.s.budget)
+        else:
+            c = _d.run_cost(d, n, bands=ctx.s.bands, t_final=ctx.s.t_final,
+                            budget=ctx.s.budget)
         c.update({m: _d._num(d, m) for m in _RMS})
-        c["error_m"] = math.hypot(_d._num(d, "rms_e_x_m"), _d._num(d, "rms_e_y_m"))
+        c["error_m"] = (_d._num(d, "cross_track_rms_m") if ctx.path else
+                        math.hypot(_d._num(d, "rms_e_x_m"), _d._num(d, "rms_e_y_m")))
         c["force_N"] = math.hypot(_d._num(d, "rms_tau_late_u_N"), _d._num(d, "rms_tau_late_v_N"))
         c["ok"] = d.get("status") == "ok"
         c["seed_index"] = i
@@ -306,8 +397,8 @@ def _spec(ctx: _Ctx, variant: dict, point: dict | None, grid: dict | None, seed:
           seeds: int) -> dict[str, Any]:
     fixed = {**ctx.fixed, **variant, **(point or {})}
     spec = {"base": _d._base_for_spec(ctx.s.source), "seeds": int(seeds), "seed": int(seed),
-            "metrics": list(_METRICS), "set": {k: v for k, v in fixed.items()
-                                               if k not in (grid or {})}}
+            "metrics": list(_METRICS) + (["cross_track"] if ctx.path else []),
+            "set": {k: v for k, v in fixed.items() if k not in (grid or {})}}
     if grid:
         spec["grid"] = grid
     return spec
@@ -339,6 +430,8 @@ def _grid(ctx: _Ctx, params: list[Param], rule: dict[str, Any], n: int,
     if main.key == "controller.bandwidth":
         base = np.asarray(rule["controller.bandwidth"], float)
         values = [[float(np.clip(f * b, *BANDWIDTH_BOUNDS)) for b in base] for f in factors]
+    elif main.key == "guidance.lookahead":  # los: log-spaced over its bounds
+        values = [float(x) for x in np.geomspace(main.low, main.high, n)]
     else:  # nmpc: factors on its error weight, inside its bounds
         values = [[f * b for b in main.base]
                   for f in np.geomspace(NMPC_FACTOR_BOUNDS[0] * 2, NMPC_FACTOR_BOUNDS[1] / 2, n)]
@@ -563,11 +656,13 @@ def tune(source: str, controller: str, overrides: Mapping[str, Any] | None = Non
     rule = _rule_gains(cfg, params)
     fixed["controller.tuning"] = "scenario"
     s = _budget(_d.cost_setup(source, fixed, rule_sc), source, user)
-    variants = _d._variants(s)
+    path = cfg["controller.type"] == "los"
+    variants = {"disturbed": {}} if path else _d._variants(s)
     keys, _, _ = _d.seed_sets(s, variants, opt.tuning_seeds, opt.held_out_seeds)
     det = not keys
     ctx = _Ctx(s, fixed, variants, 1 if det else opt.tuning_seeds,
-               1 if det else opt.held_out_seeds, det, {}, constrained=not s.sampled)
+               1 if det else opt.held_out_seeds, det, {}, constrained=not s.sampled,
+               path=path)
     rule_eval = _evaluate(ctx, rule)
     grid = _grid(ctx, params, rule, opt.grid, Path(out) if out is not None else None)
     hook(2, 5)
@@ -626,8 +721,8 @@ def _rule_gains(cfg: Mapping[str, Any], params: list[Param]) -> dict[str, Any]:
     for p in params:
         if p.key == "controller.bandwidth":
             rule[p.key] = [float(x) for x in cfg["controller.bandwidth"]]
-        elif p.key == "controller.damping":
-            rule[p.key] = float(cfg["controller.damping"])
+        elif p.key == "controller.damping" or p.key.startswith("guidance."):
+            rule[p.key] = float(cfg[p.key])  # LOS: the scenario's own guidance values
         elif p.base is not None:
             rule[p.key] = list(p.base)
     return rule
@@ -711,7 +806,9 @@ def _cost_doc(s: Any, ctx: _Ctx) -> dict[str, Any]:
             "force_budget_source": s.budget_source,
             "budget_is_constraint": bool(ctx.constrained),
             "noise_variant": _d.NOISE_ONLY if "noise" in ctx.variants else None,
-            "t_final_s": s.t_final, "transient_s": float(s.scenario.report.transient)}
+            "t_final_s": s.t_final, "transient_s": float(s.scenario.report.transient),
+            "error": ("cross_track_rms_m / report.settle_position (path_cost)" if ctx.path
+                      else "pose error in the settling bands (design.run_cost)")}
 
 
 def _tune_atan(source, controller, user, fixed, out, opt, hook, start, rule_sc) -> dict:
@@ -844,7 +941,8 @@ def markdown(d: Mapping[str, Any]) -> str:
              f"Vessel {d['vessel']}, {d['loop']} loop, law {d['law']}, observer "
              f"{d['observer']}" + (f", overrides {d['overrides']}" if d["overrides"] else "")
              + ".", "", "## Gains", "",
-             "| key | rule (bandwidth; NMPC: its nmpc.* values) | tuned |", "|---|---|---|"]
+             "| key | rule (bandwidth; NMPC: its nmpc.* values; LOS: the scenario's "
+             "guidance.*) | tuned |", "|---|---|---|"]
     for k in sorted(set(d["gains"]) | set(d["rule_gains"])):
         lines.append(f"| {k} | {d['rule_gains'].get(k, '')} | {d['gains'].get(k, '')} |")
     lines += ["", "Free parameters: " + ", ".join(
@@ -859,7 +957,10 @@ def markdown(d: Mapping[str, Any]) -> str:
         f"{_fmt(d['cost']['bands']['heading_rad'])} rad), the noise-only variant"
         + ("" if d["cost"]["noise_variant"] else " (not used: no noisy sensor)")
         + f", force against the budget {d['cost']['force_budget']} "
-        f"({d['cost']['force_budget_source']}), the singular share, failures.", "",
+        f"({d['cost']['force_budget_source']}), the singular share, failures."
+        + (" Path following: E_d is the cross-track RMS in the position band (tune.py "
+           "`path_cost`), E_n = 0." if str(d["cost"].get("error", "")).startswith("cross")
+           else ""), "",
         "## Held-out seeds (mean [95 % interval])", "",
         "| gains | cost | E_d | E_n | F | rms e_x (m) | rms e_y (m) | rms e_psi (rad) |",
         "|---|---|---|---|---|---|---|---|"]
@@ -979,6 +1080,10 @@ def _gains_text(g: Mapping[str, Any]) -> str:
         parts.append(f"observer bw {vec(g['observer.bandwidth'])}")
     if "nmpc.error_scale" in g:
         parts.append(f"nmpc.error_scale {vec(g['nmpc.error_scale'])}")
+    for k in ("guidance.lookahead", "guidance.gamma", "guidance.kappa",
+              "guidance.heading_bandwidth"):
+        if k in g:
+            parts.append(f"{k[len('guidance.'):]} {float(g[k]):.4g}")
     return "; ".join(parts)
 
 
