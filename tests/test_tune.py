@@ -150,9 +150,12 @@ def test_compare_tuning_words():
     cfg = load_scenario("realistic-monohull").config
     over, word = controller_overrides("pd-fullstate", None, cfg)
     assert word == ("tuned" if tuned.entry(cfg, "pd-fullstate") else "bandwidth")
+    # every atan-* row sets its law and "no observer" itself (issue 21: on a scenario whose
+    # own controller is not atan, e.g. dp-box's PID, the row still runs the atan law)
+    law = {"controller.type": "atan", "observer.type": "none"}
     assert controller_overrides("atan-tuned", "tuned", cfg) == (
-        {"controller.tuning": "bandwidth"}, "bandwidth")
-    assert controller_overrides("atan-output", "scenario", cfg) == ({}, "scenario")
+        {**law, "controller.tuning": "bandwidth"}, "bandwidth")
+    assert controller_overrides("atan-output", "scenario", cfg) == (law, "scenario")
     assert controller_overrides("pd-fullstate", "scenario", cfg)[0]["controller.tuning"] == \
         "scenario"
     with pytest.raises(ScenarioError) as exc:
