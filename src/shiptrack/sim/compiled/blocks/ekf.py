@@ -187,6 +187,30 @@ def jacobian_times(A: np.ndarray, X: np.ndarray, c: float, F: np.ndarray,
             out[i, j] = F[i, j] + c * (aii * X[i, j])
 
 
+@njit(cache=True, inline="always")
+def transition_times(F: np.ndarray, X: np.ndarray, out: np.ndarray) -> None:
+    """``out = F X`` for the EKF's transition matrix ``F``, row by row.
+
+    ``F``'s columns ``x, y`` are ``e_x, e_y`` and its bias rows are diagonal (as every
+    product of :func:`jacobian_times` keeps them), so only those entries are read.
+    """
+    n = N_EKF
+    for i in range(6):
+        for j in range(n):
+            out[i, j] = F[i, 2] * X[2, j]
+        for k in range(3, n):
+            fik = F[i, k]
+            for j in range(n):
+                out[i, j] += fik * X[k, j]
+        if i < 2:
+            for j in range(n):
+                out[i, j] += X[i, j]
+    for i in range(6, n):
+        fii = F[i, i]
+        for j in range(n):
+            out[i, j] = fii * X[i, j]
+
+
 @njit(cache=True)
 def ekf_predict(x: np.ndarray, P: np.ndarray, tau: np.ndarray, h: float, nsub: int,
                 par: np.ndarray) -> None:
@@ -243,39 +267,12 @@ def ekf_predict(x: np.ndarray, P: np.ndarray, tau: np.ndarray, h: float, nsub: i
         model_rhs(tmp, k4, tau, par)
         for i in range(n):
             x[i] = x[i] + dt / 6.0 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i])
-    # W = F P, row by row (F's columns x, y are e_x, e_y, its bias rows diagonal)
-    for i in range(6):
-        for j in range(n):
-            Y[i, j] = F[i, 2] * P[2, j]
-        for k in range(3, n):
-            fik = F[i, k]
-            for j in range(n):
-                Y[i, j] += fik * P[k, j]
-        if i < 2:
-            for j in range(n):
-                Y[i, j] += P[i, j]
-    for i in range(6, n):
-        fii = F[i, i]
-        for j in range(n):
-            Y[i, j] = fii * P[i, j]
+    transition_times(F, P, Y)  # W = F P
     # P = W F^T = F W^T (symmetric), row by row on Z = W^T
     for i in range(n):
         for j in range(n):
             Z[i, j] = Y[j, i]
-    for i in range(6):
-        for j in range(n):
-            P[i, j] = F[i, 2] * Z[2, j]
-        for k in range(3, n):
-            fik = F[i, k]
-            for j in range(n):
-                P[i, j] += fik * Z[k, j]
-        if i < 2:
-            for j in range(n):
-                P[i, j] += Z[i, j]
-    for i in range(6, n):
-        fii = F[i, i]
-        for j in range(n):
-            P[i, j] = fii * Z[i, j]
+    transition_times(F, Z, P)
     for i in range(n):  # exactly symmetric (the upper triangle)
         for j in range(i + 1, n):
             P[j, i] = P[i, j]
